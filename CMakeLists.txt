@@ -1,0 +1,53 @@
+cmake_minimum_required(VERSION 3.20)
+project(actspline VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(ACTSPLINE_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
+add_compile_options(-Wall -Wextra)
+if(ACTSPLINE_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(doctest REQUIRED)
+find_package(box2d QUIET)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)
+
+# core: the dimension-templated method. Eigen only: no JSON, Cairo or Box2D.
+file(GLOB ACTSPLINE_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/core/*.cpp)
+add_library(actspline_core STATIC ${ACTSPLINE_CORE_SOURCES})
+target_include_directories(actspline_core PUBLIC ${CMAKE_SOURCE_DIR})
+target_link_libraries(actspline_core PUBLIC Eigen3::Eigen)
+
+# src2d / src3d: mesh generators (and later the Box2D coupling) per dimension.
+file(GLOB ACTSPLINE_SRC2D_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src2d/*.cpp)
+add_library(actspline_src2d STATIC ${ACTSPLINE_SRC2D_SOURCES})
+target_link_libraries(actspline_src2d PUBLIC actspline_core)
+file(GLOB ACTSPLINE_SRC3D_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src3d/*.cpp)
+add_library(actspline_src3d STATIC ${ACTSPLINE_SRC3D_SOURCES})
+target_link_libraries(actspline_src3d PUBLIC actspline_core)
+
+# app: JSON scenes and the `actspline` command (the only place nlohmann-json is included).
+file(GLOB ACTSPLINE_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/app/*.cpp)
+list(REMOVE_ITEM ACTSPLINE_APP_SOURCES ${CMAKE_SOURCE_DIR}/app/main.cpp)
+add_library(actspline_app STATIC ${ACTSPLINE_APP_SOURCES})
+target_link_libraries(actspline_app PUBLIC actspline_src2d actspline_src3d nlohmann_json::nlohmann_json)
+add_executable(actspline ${CMAKE_SOURCE_DIR}/app/main.cpp)
+target_link_libraries(actspline PRIVATE actspline_app)
+
+add_subdirectory(bench)
+
+include(CTest)
+if(BUILD_TESTING)
+  add_subdirectory(tests)
+endif()

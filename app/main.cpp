@@ -1,0 +1,122 @@
+// actspline: run activation-spline scenes from the command line.
+//
+//   actspline run SCENE.json [--out DIR] [--steps N] [--set /json/pointer=value ...]
+//   actspline params            every scene parameter with default, unit and range (Markdown)
+#include "app/run.hpp"
+#include "app/scene_io.hpp"
+#include "app/scene_schema.hpp"
+
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace {
+
+constexpr const char* kUsage =
+    "usage: actspline run SCENE.json [--out DIR] [--steps N] [--set /json/pointer=value ...]\n"
+    "       actspline params\n"
+    "\n"
+    "run     runs a scene and writes DIR/report.json and DIR/state.json (DIR defaults to\n"
+    "        out/<scene name>); --set overrides one scene value before validation, e.g.\n"
+    "        --set /splines/0/activation/alpha=0.8; --steps replaces duration / dt.\n"
+    "params  prints every scene parameter with its default, unit and allowed range.\n"
+    "\n"
+    "exit status: 0 ok, 1 I/O error, 2 bad input, 3 the run went numerically wrong\n";
+
+struct Usage : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// Joins the parts of a message (an ostringstream sidesteps a GCC 12 -Wrestrict false positive
+// on chains of std::string operator+).
+template <class... T> std::string cat(const T&... parts) {
+  std::ostringstream os;
+  (os << ... << parts);
+  return os.str();
+}
+
+int run_command(int argc, char** argv) {
+  using namespace actspline;
+  using namespace actspline::app;
+  std::string scene_file;
+  RunOptions opt;
+  std::vector<std::string> sets;
+  for (int i = 2; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto value = [&](const char* what) {
+      if (i + 1 >= argc) throw Usage(cat(a, " needs ", what));
+      return std::string(argv[++i]);
+    };
+    if (a == "--out")
+      opt.out_dir = value("a directory");
+    else if (a == "--steps") {
+      const std::string v = value("a number of steps");
+      char* end = nullptr;
+      const long n = std::strtol(v.c_str(), &end, 10);
+      if (v.empty() || *end != '\0' || n < 0)
+        throw Usage(cat("--steps must be a whole number >= 0 (got ", v, ")"));
+      opt.steps = n;
+    } else if (a == "--set")
+      sets.push_back(value("/json/pointer=value"));
+    else if (!a.empty() && a[0] == '-')
+      throw Usage(cat("unknown option ", a));
+    else if (scene_file.empty())
+      scene_file = a;
+    else
+      throw Usage(cat("only one scene file, got ", scene_file, " and ", a));
+  }
+  if (scene_file.empty()) throw Usage("run needs a scene file");
+  json j = read_json(scene_file);
+  apply_overrides(j, sets, scene_file);
+  const int dim = resolve(j, scene_file);
+  if (opt.out_dir.empty())
+    opt.out_dir = cat("out/", std::filesystem::path(scene_file).stem().string());
+  opt.progress = true;
+  json report;
+  if (dim == 2)
+    report = run<2>(build_scene<2>(j, scene_file), scene_file, opt);
+  else
+    report = run<3>(build_scene<3>(j, scene_file), scene_file, opt);
+  std::printf("%s: %ld steps of %g s in %.3f s; wrote %s/report.json\n", scene_file.c_str(),
+              report["steps"].get<long>(), report["dt"].get<double>(),
+              report["wall_time_s"].get<double>(), opt.out_dir.c_str());
+  return 0;
+}
+
+} // namespace
+
+int main(int argc, char** argv) {
+  try {
+    if (argc < 2) throw Usage("no command given");
+    const std::string cmd = argv[1];
+    if (cmd == "run") return run_command(argc, argv);
+    if (cmd == "params") {
+      std::cout << actspline::app::document(actspline::app::scene_schema());
+      return 0;
+    }
+    if (cmd == "--help" || cmd == "-h" || cmd == "help") {
+      std::cout << kUsage;
+      return 0;
+    }
+    throw Usage(cat("unknown command '", cmd, "'"));
+  } catch (const Usage& e) {
+    std::fprintf(stderr, "actspline: %s\n%s", e.what(), kUsage);
+    return 2;
+  } catch (const actspline::NumericalError& e) {
+    std::fprintf(stderr, "actspline: numerical failure: %s (last good state written)\n", e.what());
+    return 3;
+  } catch (const actspline::app::SceneError& e) {
+    std::fprintf(stderr, "actspline: %s\n", e.what());
+    return 2;
+  } catch (const std::filesystem::filesystem_error& e) {
+    std::fprintf(stderr, "actspline: %s\n", e.what());
+    return 1;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "actspline: %s\n", e.what());
+    return 2;
+  }
+}

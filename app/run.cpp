@@ -1,0 +1,242 @@
+#include "app/run.hpp"
+
+#include "app/scene_io.hpp"
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <unistd.h>
+
+namespace actspline::app {
+
+void write_atomically(const std::string& path, const std::string& text) {
+  namespace fs = std::filesystem;
+  const fs::path p(path);
+  if (p.has_parent_path()) fs::create_directories(p.parent_path());
+  const fs::path tmp = p.string() + ".tmp" + std::to_string(::getpid());
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    out << text;
+    out.flush();
+    if (!out) {
+      std::error_code ec;
+      fs::remove(tmp, ec);
+      throw std::runtime_error(path + ": cannot write the file");
+    }
+  }
+  fs::rename(tmp, p);
+}
+
+namespace {
+
+template <class M> json columns(const M& X) {
+  json a = json::array();
+  for (Eigen::Index j = 0; j < X.cols(); ++j) {
+    json c = json::array();
+    for (Eigen::Index d = 0; d < X.rows(); ++d) c.push_back(X(d, j));
+    a.push_back(std::move(c));
+  }
+  return a;
+}
+
+template <class V> json vector(const V& v) {
+  json a = json::array();
+  for (Eigen::Index i = 0; i < v.size(); ++i) a.push_back(v[i]);
+  return a;
+}
+
+const char* scheme_name(Transfer t) {
+  switch (t) {
+  case Transfer::Barycentric:
+    return "barycentric";
+  case Transfer::Average:
+    return "average";
+  case Transfer::Consistent:
+    return "consistent";
+  }
+  return "";
+}
+
+const char* integrator_name(Integrator i) {
+  switch (i) {
+  case Integrator::SymplecticEuler:
+    return "symplectic-euler";
+  case Integrator::ImplicitEuler:
+    return "implicit-euler";
+  case Integrator::Static:
+    return "static";
+  }
+  return "";
+}
+
+// Strain of the middle half of a spline: |p_{3n/4} - p_{n/4}| over its rest value, minus 1.
+// Away from the ends, where point loads concentrate (DESIGN.md §1).
+template <int D>
+double middle_strain(const typename Simplex<D>::Points& p, const typename Simplex<D>::Points& p0) {
+  const int n = int(p.cols()) - 1, a = n / 4, b = (3 * n) / 4;
+  if (b <= a) return 0.0;
+  double l = 0, l0 = 0;
+  for (int i = a; i < b; ++i) {
+    l += (p.col(i + 1) - p.col(i)).norm();
+    l0 += (p0.col(i + 1) - p0.col(i)).norm();
+  }
+  return l / l0 - 1;
+}
+
+} // namespace
+
+template <int D> json metrics(const Simulation<D>& sim) {
+  json m;
+  m["time"] = sim.time();
+  m["linear_momentum"] = vector(sim.linear_momentum());
+  const Eigen::VectorXd L = sim.angular_momentum();
+  m["angular_momentum"] = D == 2 ? json(L[0]) : vector(L);
+  m["kinetic_energy"] = sim.kinetic_energy();
+  m["elastic_energy"] = sim.elastic_energy();
+  m["spline_energy"] = sim.spline_energy();
+  m["max_displacement"] = sim.max_displacement();
+  json lengths = json::array();
+  for (int s = 0; s < int(sim.splines().size()); ++s) {
+    const auto& sp = sim.splines()[s];
+    const double rest = sp.coef.l0.sum(), now = sim.spline_length(s);
+    lengths.push_back(
+        {{"name", sp.name},
+         {"rest_length", rest},
+         {"length", now},
+         {"strain", now / rest - 1},
+         {"middle_half_strain", middle_strain<D>(sim.spline_points(s), sp.binding.p0)}});
+  }
+  m["splines"] = lengths;
+  return m;
+}
+
+template <int D> json state(const Simulation<D>& sim) {
+  json s;
+  s["time"] = sim.time();
+  s["steps"] = sim.steps();
+  s["positions"] = columns(sim.x());
+  s["velocities"] = columns(sim.v());
+  json sp = json::array();
+  for (int i = 0; i < int(sim.splines().size()); ++i)
+    sp.push_back({{"name", sim.splines()[i].name}, {"points", columns(sim.spline_points(i))}});
+  s["splines"] = sp;
+  return s;
+}
+
+template <int D> json run(const Scene<D>& scene, const std::string& file, const RunOptions& opt) {
+  using Clock = std::chrono::steady_clock;
+  const auto t_setup = Clock::now();
+  Simulation<D> sim = make_simulation(scene, file);
+  const double bind_s = std::chrono::duration<double>(Clock::now() - t_setup).count();
+  const long steps = opt.steps >= 0 ? opt.steps : scene.steps;
+  const bool progress = opt.progress && ::isatty(STDERR_FILENO);
+
+  json report;
+  report["scene"] = scene.name;
+  report["file"] = file;
+  report["dimension"] = D;
+  report["vertices"] = scene.mesh->n_vertices();
+  report["elements"] = scene.mesh->n_elements();
+  report["integrator"] = integrator_name(scene.spec.integrator);
+  report["dt"] = scene.spec.dt;
+  json splines = json::array();
+  for (const auto& s : sim.splines()) {
+    int nmin = 1 << 30, nmax = 0;
+    double nsum = 0;
+    json points = json::array();
+    for (const auto& p : s.binding.points) {
+      nmin = std::min(nmin, p.neighbourhood), nmax = std::max(nmax, p.neighbourhood);
+      nsum += p.neighbourhood;
+      json pj = {{"element", p.element}, {"neighbourhood", p.neighbourhood}};
+      if (p.fallback) pj["fallback"] = true;
+      if (p.snapped > 0) pj["snapped"] = p.snapped;
+      points.push_back(pj);
+    }
+    splines.push_back({{"name", s.name},
+                       {"segments", s.coef.l0.size()},
+                       {"scheme", scheme_name(s.binding.scheme)},
+                       {"radius", s.binding.radius},
+                       {"fallbacks", s.binding.fallbacks()},
+                       {"snapped", s.binding.snapped()},
+                       {"neighbourhood",
+                        {{"min", nmin}, {"mean", nsum / s.binding.points.size()}, {"max", nmax}}},
+                       {"binding", points}});
+  }
+  report["splines"] = splines;
+
+  json series = json::array();
+  auto record = [&] {
+    json m = metrics(sim);
+    series.push_back(std::move(m));
+  };
+  const int every = scene.outputs.series_every;
+  if (every > 0) record();
+
+  const auto t0 = Clock::now();
+  auto last_print = t0;
+  std::string failure;
+  try {
+    for (long i = 0; i < steps; ++i) {
+      sim.step();
+      if (every > 0 && (i + 1) % every == 0) record();
+      if (progress) {
+        const auto now = Clock::now();
+        if (now - last_print > std::chrono::milliseconds(200)) {
+          std::fprintf(stderr, "\r%s: step %ld/%ld, t = %.4g s", scene.name.c_str(), i + 1, steps,
+                       sim.time());
+          last_print = now;
+        }
+      }
+    }
+  } catch (const NumericalError& e) {
+    failure = e.what();
+  }
+  const double wall = std::chrono::duration<double>(Clock::now() - t0).count();
+  if (progress) std::fprintf(stderr, "\r%*s\r", 60, "");
+
+  report["steps"] = sim.steps();
+  report["time"] = sim.time();
+  report["bind_s"] = bind_s;
+  report["wall_time_s"] = wall;
+  const auto& tm = sim.timing();
+  json stage_ms;
+  const double per = sim.steps() > 0 ? 1e3 / double(sim.steps()) : 0.0;
+  double accounted = 0;
+  for (int s = 0; s < kStageCount; ++s) {
+    if (tm.calls[s] == 0) continue;
+    stage_ms[kStageNames[s]] = tm.seconds[s] * per;
+    accounted += tm.seconds[s];
+  }
+  // "rest": everything in the loop that no stage claims (recording, progress, bookkeeping).
+  stage_ms["rest"] = std::max(0.0, wall - accounted) * per;
+  report["stage_ms"] = stage_ms;
+  report["solver"] = {{"factorizations", tm.factorizations},
+                      {"solves", tm.solves},
+                      {"newton_iterations", tm.newton_iterations}};
+  json skipped = json::array();
+  for (auto& [what, why] : sim.skipped()) skipped.push_back({{"stage", what}, {"why", why}});
+  skipped.push_back(
+      {{"stage", "rigid_world"}, {"why", "the scene has no rigid bodies: no Box2D world"}});
+  skipped.push_back({{"stage", "rendering"}, {"why", "no figure outputs requested"}});
+  report["skipped"] = skipped;
+  report["metrics"] = metrics(sim);
+  if (every > 0) report["series"] = series;
+  report["status"] = failure.empty() ? "ok" : "failed";
+  if (!failure.empty()) report["error"] = failure;
+
+  if (scene.outputs.state || !failure.empty())
+    write_atomically(opt.out_dir + "/state.json", state(sim).dump(1) + "\n");
+  write_atomically(opt.out_dir + "/report.json", report.dump(2) + "\n");
+  if (!failure.empty()) throw NumericalError(failure);
+  return report;
+}
+
+template json run<2>(const Scene<2>&, const std::string&, const RunOptions&);
+template json run<3>(const Scene<3>&, const std::string&, const RunOptions&);
+template json metrics<2>(const Simulation<2>&);
+template json metrics<3>(const Simulation<3>&);
+template json state<2>(const Simulation<2>&);
+template json state<3>(const Simulation<3>&);
+
+} // namespace actspline::app

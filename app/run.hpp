@@ -1,0 +1,32 @@
+// Running a scene: the step loop, its report and its final state.
+#pragma once
+
+#include "app/schema.hpp"
+#include "core/scene.hpp"
+
+#include <string>
+
+namespace actspline::app {
+
+struct RunOptions {
+  std::string out_dir;   ///< where report.json and state.json go
+  long steps = -1;       ///< overrides the scene's duration / dt when >= 0
+  bool progress = false; ///< progress line on stderr
+};
+
+/// Runs the scene and writes DIR/report.json (and DIR/state.json). Returns the report.
+/// On a NumericalError the report says "failed", the last good state is written, and the error
+/// is rethrown for the caller to print.
+template <int D>
+json run(const Scene<D>& scene, const std::string& file, const RunOptions& options);
+
+/// Writes text to path via a temporary file and a rename: readers never see half a file.
+void write_atomically(const std::string& path, const std::string& text);
+
+/// The end-of-run metrics of a simulation (momentum, energies, spline lengths, ...).
+template <int D> json metrics(const Simulation<D>& sim);
+
+/// Positions, velocities and spline points.
+template <int D> json state(const Simulation<D>& sim);
+
+} // namespace actspline::app

@@ -1,0 +1,390 @@
+#include "app/scene_io.hpp"
+
+#include "app/scene_schema.hpp"
+#include "core/gmsh.hpp"
+#include "src2d/generators.hpp"
+#include "src3d/generators.hpp"
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <sstream>
+
+namespace actspline::app {
+
+json read_json(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw SceneError(path, "", "cannot open the file");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const std::string text = ss.str();
+  try {
+    return json::parse(text);
+  } catch (const json::parse_error& e) {
+    // Byte offset -> line and column for the message.
+    const size_t at = std::min(text.size(), e.byte == 0 ? size_t(0) : size_t(e.byte - 1));
+    size_t line = 1, col = 1;
+    for (size_t i = 0; i < at; ++i) {
+      if (text[i] == '\n')
+        ++line, col = 1;
+      else
+        ++col;
+    }
+    std::string msg = e.what();
+    const auto colon = msg.rfind(": ");
+    if (colon != std::string::npos) msg = msg.substr(colon + 2);
+    throw std::runtime_error(path + ":" + std::to_string(line) + ":" + std::to_string(col) +
+                             ": malformed JSON: " + msg);
+  }
+}
+
+void apply_overrides(json& scene, const std::vector<std::string>& sets, const std::string& file) {
+  for (const auto& s : sets) {
+    const auto eq = s.find('=');
+    if (eq == std::string::npos || s.empty() || s[0] != '/')
+      throw std::runtime_error("--set " + s + ": expected /json/pointer=value");
+    const std::string ptr = s.substr(0, eq), text = s.substr(eq + 1);
+    json value;
+    try {
+      value = json::parse(text);
+    } catch (const json::parse_error&) {
+      value = text; // a bare word is a string
+    }
+    try {
+      scene[json::json_pointer(ptr)] = value;
+    } catch (const json::exception& e) {
+      throw SceneError(file, ptr, std::string("--set cannot set this field: ") + e.what());
+    }
+  }
+}
+
+int resolve(json& scene, const std::string& file) {
+  if (!scene.is_object()) throw SceneError(file, "", "a scene must be a JSON object");
+  // The dimension sizes vectors everywhere else, so check it first.
+  int dim = 2;
+  if (scene.contains("dimension")) {
+    const json& d = scene["dimension"];
+    if (!d.is_number_integer() || (d.get<int>() != 2 && d.get<int>() != 3))
+      throw SceneError(file, "/dimension", "must be 2 or 3 (got " + d.dump() + ")");
+    dim = d.get<int>();
+  }
+  validate(scene, scene_schema(), file, "", dim);
+  return dim;
+}
+
+namespace {
+
+template <int D> using Vec = typename Simplex<D>::Vec;
+template <int D> using Points = typename Simplex<D>::Points;
+
+template <int D> Vec<D> vec(const json& j) {
+  Vec<D> v;
+  for (int d = 0; d < D; ++d) v[d] = j[d].get<double>();
+  return v;
+}
+
+// The generated body's frame: (u along, w across) -> rest point; empty for inline/file meshes.
+template <int D> struct Frame { std::function<Vec<D>(double, const Eigen::Vector2d&)> point; };
+
+template <int D>
+std::shared_ptr<const Mesh<D>> make_mesh(const json& m, const std::string& file, Frame<D>& frame) {
+  const std::string type = m["type"];
+  Points<D> X;
+  typename Simplex<D>::Elements T;
+  const bool generated3 = type == "box" || type == "cylinder";
+  const bool generated2 = type == "rectangle" || type == "capsule" || type == "snake";
+  if ((D == 2 && generated3) || (D == 3 && generated2))
+    throw SceneError(file, "/mesh/type",
+                     "'" + type + "' makes a " + (generated3 ? "3D" : "2D") +
+                         " mesh, but the scene's dimension is " + std::to_string(D));
+  try {
+    if constexpr (D == 2) {
+      src2d::TriMesh tm;
+      src2d::BodyFrame2 bf;
+      if (type == "rectangle") {
+        tm = src2d::rectangle(m["length"], m["height"], m["nx"], m["ny"]);
+        bf = src2d::rectangle_frame(m["length"], m["height"]);
+      } else if (type == "capsule") {
+        tm = src2d::capsule(m["length"], m["radius"], m["nx"], m["ny"]);
+        bf = src2d::capsule_frame(m["length"], m["radius"]);
+      } else if (type == "snake") {
+        src2d::SnakeShape sh;
+        sh.length = m["length"], sh.width = m["width"], sh.head_length = m["head_length"];
+        sh.tail_length = m["tail_length"], sh.tip_width = m["tip_width"];
+        tm = src2d::snake(sh, m["n_along"], m["n_across"]);
+        bf = src2d::snake_frame(sh);
+      }
+      if (generated2) {
+        X = tm.X, T = tm.T;
+        frame.point = [bf](double u, const Eigen::Vector2d& w) { return bf.point(u, w[0]); };
+      }
+    } else {
+      src3d::TetMesh tm;
+      src3d::BodyFrame3 bf;
+      if (type == "box") {
+        tm = src3d::box(m["lx"], m["ly"], m["lz"], m["nx"], m["ny"], m["nz"]);
+        bf = src3d::box_frame(m["lx"], m["ly"], m["lz"]);
+      } else if (type == "cylinder") {
+        tm = src3d::cylinder(m["length"], m["radius"], m["n_along"], m["n_radial"]);
+        bf = src3d::cylinder_frame(m["length"], m["radius"]);
+      }
+      if (generated3) {
+        X = tm.X, T = tm.T;
+        frame.point = [bf](double u, const Eigen::Vector2d& w) { return bf.point(u, w[0], w[1]); };
+      }
+    }
+  } catch (const Error& e) {
+    throw SceneError(file, "/mesh", e.what());
+  }
+  if (type == "inline") {
+    const json &V = m["vertices"], &E = m["elements"];
+    X.resize(D, V.size());
+    for (size_t i = 0; i < V.size(); ++i) {
+      if (int(V[i].size()) != D)
+        throw SceneError(file, "/mesh/vertices/" + std::to_string(i),
+                         "must have " + std::to_string(D) + " coordinates (got " + V[i].dump() +
+                             ")");
+      X.col(i) = vec<D>(V[i]);
+    }
+    T.resize(D + 1, E.size());
+    for (size_t e = 0; e < E.size(); ++e) {
+      const std::string p = "/mesh/elements/" + std::to_string(e);
+      if (int(E[e].size()) != D + 1)
+        throw SceneError(file, p,
+                         "must list " + std::to_string(D + 1) + " vertex indices (got " +
+                             E[e].dump() + ")");
+      for (int k = 0; k <= D; ++k) {
+        const json& v = E[e][k];
+        if (!v.is_number_integer() || v.get<long>() < 0 || v.get<long>() >= long(V.size()))
+          throw SceneError(file, p + "/" + std::to_string(k),
+                           "must be a vertex index from 0 to " + std::to_string(V.size() - 1) +
+                               " (got " + v.dump() + ")");
+        T(k, e) = v.get<int>();
+      }
+    }
+  } else if (type == "file") {
+    namespace fs = std::filesystem;
+    const fs::path p = fs::path(file).parent_path() / m["path"].get<std::string>();
+    try {
+      auto g = read_gmsh<D>(p.string());
+      X = g.X, T = g.T;
+    } catch (const Error& e) {
+      throw SceneError(file, "/mesh/path", e.what());
+    }
+  }
+  try {
+    return std::make_shared<const Mesh<D>>(std::move(X), std::move(T));
+  } catch (const ElementError& e) {
+    throw SceneError(
+        file, type == "inline" ? "/mesh/elements/" + std::to_string(e.element) : "/mesh", e.what());
+  } catch (const Error& e) {
+    throw SceneError(file, "/mesh", e.what());
+  }
+}
+
+// Vertices chosen by a pin or load entry: exactly one of vertices, box, side.
+template <int D>
+std::vector<int> select(const json& s, const Mesh<D>& mesh, const std::string& file,
+                        const std::string& ptr) {
+  const int given = s.contains("vertices") + s.contains("box") + s.contains("side");
+  if (given != 1)
+    throw SceneError(
+        file, ptr, "give exactly one of vertices, box or side (got " + std::to_string(given) + ")");
+  std::vector<int> out;
+  const auto& X = mesh.rest();
+  if (s.contains("vertices")) {
+    const json& v = s["vertices"];
+    for (size_t i = 0; i < v.size(); ++i) {
+      const long j = v[i].get<long>();
+      if (j < 0 || j >= mesh.n_vertices())
+        throw SceneError(file, ptr + "/vertices/" + std::to_string(i),
+                         "must be a vertex index from 0 to " +
+                             std::to_string(mesh.n_vertices() - 1) + " (got " + std::to_string(j) +
+                             ")");
+      out.push_back(int(j));
+    }
+  } else if (s.contains("box")) {
+    const Vec<D> lo = vec<D>(s["box"]["min"]), hi = vec<D>(s["box"]["max"]);
+    for (int j = 0; j < mesh.n_vertices(); ++j)
+      if ((X.col(j).array() >= lo.array()).all() && (X.col(j).array() <= hi.array()).all())
+        out.push_back(j);
+  } else {
+    const std::string side = s["side"];
+    const int axis = (side == "left" || side == "right")   ? 0
+                     : (side == "bottom" || side == "top") ? 1
+                                                           : 2;
+    if (axis >= D) throw SceneError(file, ptr + "/side", "'" + side + "' needs a 3D scene");
+    const bool low = side == "left" || side == "bottom" || side == "back";
+    const double target = low ? mesh.lower()[axis] : mesh.upper()[axis];
+    const double tol = 1e-9 * (mesh.upper() - mesh.lower()).norm();
+    for (int j = 0; j < mesh.n_vertices(); ++j)
+      if (std::abs(X(axis, j) - target) <= tol) out.push_back(j);
+  }
+  if (out.empty()) throw SceneError(file, ptr, "selects no vertex");
+  return out;
+}
+
+Eigen::VectorXd numbers(const json& j) {
+  if (j.is_number()) return Eigen::VectorXd::Constant(1, j.get<double>());
+  Eigen::VectorXd v(j.size());
+  for (size_t i = 0; i < j.size(); ++i) v[i] = j[i].get<double>();
+  return v;
+}
+
+Activation make_activation(const json& a, const std::string& file, const std::string& ptr) {
+  Activation act;
+  const std::string type = a["type"];
+  if (type == "constant") {
+    act.kind = Activation::Kind::Constant;
+    act.alpha = numbers(a["alpha"]);
+  } else if (type == "keyframes") {
+    act.kind = Activation::Kind::Keyframes;
+    double last = -1;
+    for (size_t i = 0; i < a["keys"].size(); ++i) {
+      const json& k = a["keys"][i];
+      const double t = k["time"];
+      if (!(t > last))
+        throw SceneError(file, ptr + "/keys/" + std::to_string(i) + "/time",
+                         "keys must be sorted by strictly increasing time (got " +
+                             std::to_string(t) + " after " + std::to_string(last) + ")");
+      last = t;
+      act.keys.push_back({t, numbers(k["alpha"])});
+    }
+  } else {
+    act.kind = Activation::Kind::Wave;
+    act.amplitude = a["amplitude"], act.wavelength = a["wavelength"];
+    act.frequency = a["frequency"], act.phase = a["phase"];
+  }
+  return act;
+}
+
+} // namespace
+
+template <int D> Scene<D> build_scene(const json& j, const std::string& file) {
+  Scene<D> sc;
+  sc.name = std::filesystem::path(file).stem().string();
+  Frame<D> frame;
+  sc.mesh = make_mesh<D>(j["mesh"], file, frame);
+  const Mesh<D>& mesh = *sc.mesh;
+
+  const json& mat = j["material"];
+  auto& m = sc.spec.material;
+  m.youngs = mat["youngs"], m.poisson = mat["poisson"], m.density = mat["density"];
+  m.model = mat["model"] == "linear" ? ElasticModel::Linear : ElasticModel::Corotational;
+  m.plane = mat["plane"] == "strain" ? PlaneModel::Strain : PlaneModel::Stress;
+  m.thickness = mat["thickness"];
+  m.rayleigh_mass = mat["rayleigh_mass"], m.rayleigh_stiffness = mat["rayleigh_stiffness"];
+
+  for (size_t i = 0; i < j["pins"].size(); ++i)
+    for (int v : select<D>(j["pins"][i], mesh, file, "/pins/" + std::to_string(i)))
+      sc.spec.pinned.push_back(v);
+  if (!j["loads"].empty()) {
+    sc.spec.loads.setZero(D, mesh.n_vertices());
+    for (size_t i = 0; i < j["loads"].size(); ++i) {
+      const Vec<D> f = vec<D>(j["loads"][i]["force"]);
+      for (int v : select<D>(j["loads"][i], mesh, file, "/loads/" + std::to_string(i)))
+        sc.spec.loads.col(v) += f;
+    }
+  }
+  if (j.contains("gravity")) sc.spec.gravity = vec<D>(j["gravity"]);
+
+  for (size_t i = 0; i < j["splines"].size(); ++i) {
+    const json& s = j["splines"][i];
+    const std::string ptr = "/splines/" + std::to_string(i);
+    SplineSpec<D> ss;
+    ss.name = s.contains("name") ? s["name"].get<std::string>() : "spline " + std::to_string(i);
+    std::vector<Vec<D>> cps;
+    if (s.contains("control_points") == s.contains("body"))
+      throw SceneError(file, ptr, "give exactly one of control_points or body");
+    if (s.contains("control_points")) {
+      for (size_t k = 0; k < s["control_points"].size(); ++k) {
+        const json& c = s["control_points"][k];
+        if (int(c.size()) != D)
+          throw SceneError(file, ptr + "/control_points/" + std::to_string(k),
+                           "must have " + std::to_string(D) + " coordinates (got " + c.dump() +
+                               ")");
+        cps.push_back(vec<D>(c));
+      }
+    } else {
+      if (!frame.point)
+        throw SceneError(
+            file, ptr + "/body",
+            "needs a generated mesh (rectangle, capsule, snake, box or cylinder); give "
+            "control_points for inline and file meshes");
+      const json& b = s["body"];
+      Eigen::Vector2d w = Eigen::Vector2d::Zero();
+      const Eigen::VectorXd off = numbers(b["offset"]);
+      if (off.size() != D - 1)
+        throw SceneError(file, ptr + "/body/offset",
+                         D == 2 ? "must be one number in [-1, 1] in 2D"
+                                : "must be [w1, w2], two numbers in [-1, 1], in 3D");
+      w.head(D - 1) = off;
+      const double u0 = b["from"], u1 = b["to"];
+      if (!(u1 > u0)) throw SceneError(file, ptr + "/body/to", "must be > from");
+      const int K = b["count"];
+      for (int k = 0; k < K; ++k) cps.push_back(frame.point(u0 + (u1 - u0) * k / (K - 1), w));
+    }
+    const std::string basis = s["basis"];
+    try {
+      const Spline<D> curve(cps, basis == "linear"    ? Basis::Linear
+                                 : basis == "bspline" ? Basis::BSpline
+                                                      : Basis::CatmullRom);
+      const auto pts = curve.sample_arclength(s["segments"]);
+      ss.points.resize(D, pts.size());
+      for (size_t k = 0; k < pts.size(); ++k) ss.points.col(k) = pts[k];
+    } catch (const Error& e) {
+      throw SceneError(file, ptr, e.what());
+    }
+    const bool moduli = s.contains("kappa") || s.contains("eta");
+    const bool raw = s.contains("k") || s.contains("c");
+    if (moduli && raw)
+      throw SceneError(file, ptr,
+                       "give kappa/eta (resolution-independent) or k/c (per segment), not both");
+    ss.raw = raw;
+    ss.kappa = s.value("kappa", 1000.0), ss.eta = s.value("eta", 0.0);
+    ss.k = s.value("k", 0.0), ss.c = s.value("c", 0.0);
+    const json& t = s["transfer"];
+    ss.bind.scheme = t["scheme"] == "average"      ? Transfer::Average
+                     : t["scheme"] == "consistent" ? Transfer::Consistent
+                                                   : Transfer::Barycentric;
+    ss.bind.radius = t["radius"];
+    ss.bind.radius_in_edges = t["radius_unit"] == "edges";
+    ss.bind.snap_outside = t["snap"];
+    ss.activation = make_activation(s["activation"], file, ptr + "/activation");
+    sc.spec.splines.push_back(std::move(ss));
+  }
+
+  const json& in = j["integrator"];
+  const std::string type = in["type"];
+  sc.spec.integrator = type == "symplectic-euler" ? Integrator::SymplecticEuler
+                       : type == "static"         ? Integrator::Static
+                                                  : Integrator::ImplicitEuler;
+  sc.spec.dt = in["dt"];
+  sc.spec.newton_iterations = in["newton_iterations"];
+  sc.spec.newton_tolerance = in["newton_tolerance"];
+  sc.spec.static_iterations = in["static_iterations"];
+  sc.spec.implicit_splines = in["implicit_splines"];
+  sc.duration = j["duration"];
+  sc.steps = std::max(0L, std::lround(sc.duration / sc.spec.dt));
+  sc.outputs.state = j["outputs"]["state"];
+  sc.outputs.series_every = j["outputs"]["series_every"];
+  return sc;
+}
+
+template <int D> Simulation<D> make_simulation(const Scene<D>& scene, const std::string& file) {
+  try {
+    return Simulation<D>(scene.mesh, scene.spec);
+  } catch (const SplineError& e) {
+    throw SceneError(file, "/splines/" + std::to_string(e.spline), e.what());
+  } catch (const Error& e) {
+    throw SceneError(file, "", e.what());
+  }
+}
+
+template Scene<2> build_scene<2>(const json&, const std::string&);
+template Scene<3> build_scene<3>(const json&, const std::string&);
+template Simulation<2> make_simulation<2>(const Scene<2>&, const std::string&);
+template Simulation<3> make_simulation<3>(const Scene<3>&, const std::string&);
+
+} // namespace actspline::app

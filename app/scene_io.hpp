@@ -1,0 +1,28 @@
+// Scene files: JSON in, validated against the parameter schema, out as a Scene<D>.
+#pragma once
+
+#include "app/schema.hpp"
+#include "core/scene.hpp"
+
+#include <string>
+#include <vector>
+
+namespace actspline::app {
+
+/// Reads a JSON file; a syntax error names the file, line and column.
+json read_json(const std::string& path);
+
+/// Applies `--set /json/pointer=value` overrides (value parsed as JSON, else taken as a string).
+void apply_overrides(json& scene, const std::vector<std::string>& sets, const std::string& file);
+
+/// Validates the scene against scene_schema() and fills every default. Returns the dimension.
+int resolve(json& scene, const std::string& file);
+
+/// Builds the mesh, splines, pins and loads of a resolved scene. Throws SceneError with the
+/// JSON pointer of the offending field (a spline outside the mesh, an inverted element, ...).
+template <int D> Scene<D> build_scene(const json& scene, const std::string& file);
+
+/// Builds the Simulation of a scene (binding happens here), mapping core errors to SceneError.
+template <int D> Simulation<D> make_simulation(const Scene<D>& scene, const std::string& file);
+
+} // namespace actspline::app

@@ -1,0 +1,253 @@
+#include "app/scene_schema.hpp"
+
+namespace actspline::app {
+
+namespace {
+
+constexpr double inf = std::numeric_limits<double>::infinity();
+
+Field base(std::string key, Kind kind, json def, std::string unit) {
+  Field f;
+  f.key = std::move(key), f.kind = kind, f.def = std::move(def), f.unit = std::move(unit);
+  return f;
+}
+Schema schema(std::string name, std::vector<Field> fields = {}) {
+  Schema s;
+  s.name = std::move(name), s.fields = std::move(fields);
+  return s;
+}
+
+Field num(std::string key, json def, std::string unit, double lo, double hi, std::string doc,
+          bool lo_open = false, bool hi_open = false) {
+  Field f = base(key, Kind::Number, def, unit);
+  f.lo = lo, f.hi = hi, f.lo_open = lo_open, f.hi_open = hi_open, f.doc = doc;
+  return f;
+}
+Field positive(std::string key, json def, std::string unit, std::string doc) {
+  return num(key, def, unit, 0, inf, doc, true);
+}
+Field integer(std::string key, json def, double lo, double hi, std::string doc) {
+  Field f = base(key, Kind::Integer, def, "");
+  f.lo = lo, f.hi = hi, f.doc = doc;
+  return f;
+}
+Field choice(std::string key, json def, std::vector<std::string> choices, std::string doc) {
+  Field f = base(key, Kind::Enum, def, "");
+  f.choices = std::move(choices), f.doc = doc;
+  return f;
+}
+Field boolean(std::string key, bool def, std::string doc) {
+  Field f = base(key, Kind::Bool, def, "");
+  f.doc = doc;
+  return f;
+}
+Field of(Kind kind, std::string key, json def, std::string unit, std::string doc) {
+  Field f = base(key, kind, def, unit);
+  f.doc = doc;
+  return f;
+}
+/// An object field; `def` is what an absent one becomes (null: stays absent).
+Field object(std::string key, const Schema& s, std::string doc, json def = json::object()) {
+  Field f = base(key, Kind::Object, def, "");
+  f.object = &s, f.doc = doc;
+  return f;
+}
+Field objects(std::string key, const Schema& s, std::string doc) {
+  Field f = base(key, Kind::Objects, json::array(), "");
+  f.object = &s, f.doc = doc;
+  return f;
+}
+
+Schema make_mesh() {
+  Schema s = schema("mesh");
+  s.discriminator = "type";
+  s.variants["rectangle"] = {
+      positive("length", 1.0, "m", "extent along x (the bar runs from x = 0 to length)"),
+      positive("height", 0.1, "m", "extent along y, centred on y = 0"),
+      integer("nx", 40, 1, 100000, "cells along x (2 triangles each)"),
+      integer("ny", 4, 1, 100000, "cells along y")};
+  s.variants["capsule"] = {positive("length", 1.0, "m", "distance between the two cap centres"),
+                           positive("radius", 0.1, "m", "cap radius = half the width"),
+                           integer("nx", 40, 1, 100000, "cells along the straight part"),
+                           integer("ny", 8, 2, 100000, "cells across")};
+  s.variants["snake"] = {positive("length", 1.0, "m", "tail tip (x = 0) to head tip (x = length)"),
+                         positive("width", 0.08, "m", "full width of the middle of the body"),
+                         positive("head_length", 0.08, "m", "length of the rounded head taper"),
+                         positive("tail_length", 0.3, "m", "length of the tail taper"),
+                         positive("tip_width", 0.01, "m", "width at both tips"),
+                         integer("n_along", 60, 2, 100000, "cells along the body"),
+                         integer("n_across", 6, 1, 100000, "cells across the body")};
+  s.variants["box"] = {positive("lx", 1.0, "m", "extent along x, from 0"),
+                       positive("ly", 0.1, "m", "extent along y, centred"),
+                       positive("lz", 0.1, "m", "extent along z, centred"),
+                       integer("nx", 20, 1, 10000, "cubes along x (6 tets each)"),
+                       integer("ny", 2, 1, 10000, "cubes along y"),
+                       integer("nz", 2, 1, 10000, "cubes along z")};
+  s.variants["cylinder"] = {positive("length", 1.0, "m", "along x, from 0"),
+                            positive("radius", 0.05, "m", "radius"),
+                            integer("n_along", 20, 1, 10000, "slices along x"),
+                            integer("n_radial", 4, 1, 1000, "cells across the section")};
+  Field v = of(Kind::Matrix, "vertices", nullptr, "m", "one [x, y] or [x, y, z] per vertex");
+  v.required = true, v.min_items = 3;
+  Field e = of(Kind::Matrix, "elements", nullptr, "",
+               "vertex indices, D+1 per element, counter-clockwise / positively oriented");
+  e.required = true, e.min_items = 1;
+  s.variants["inline"] = {v, e};
+  Field path = of(Kind::String, "path", nullptr, "",
+                  "Gmsh ASCII .msh file (2.2 or 4.1), relative to the scene file");
+  path.required = true;
+  s.variants["file"] = {path};
+  return s;
+}
+
+Schema make_material() {
+  return schema("material", {positive("youngs", 1e5, "Pa", "Young's modulus E"),
+                             num("poisson", 0.3, "", 0, 0.5, "Poisson ratio", false, true),
+                             positive("density", 1000.0, "kg/m^3", "mass density"),
+                             choice("model", "corotational", {"linear", "corotational"},
+                                    "elasticity model (co-rotational is rotation invariant)"),
+                             choice("plane", "stress", {"stress", "strain"},
+                                    "2D only: plane stress (thin slab) or plane strain"),
+                             positive("thickness", 0.1, "m", "2D only: out-of-plane thickness"),
+                             num("rayleigh_mass", 0.0, "1/s", 0, inf,
+                                 "Rayleigh damping a_M (C = a_M M + b_K K)"),
+                             num("rayleigh_stiffness", 0.0, "s", 0, inf, "Rayleigh damping b_K")});
+}
+
+Schema make_box() {
+  Field lo = of(Kind::Vector, "min", nullptr, "m", "lower corner"),
+        hi = of(Kind::Vector, "max", nullptr, "m", "upper corner");
+  lo.required = hi.required = true;
+  return schema("box", {lo, hi});
+}
+
+Schema make_selection(const Schema& box, bool with_force) {
+  Field v = of(Kind::Integers, "vertices", nullptr, "", "vertex indices");
+  v.lo = 0;
+  Schema s = schema(
+      "selection",
+      {v, object("box", box, "all vertices inside this axis-aligned box (rest positions)", nullptr),
+       choice("side", nullptr, {"left", "right", "bottom", "top", "back", "front"},
+              "all vertices within 1e-9 of that side of the bounding box (x, y, z min/max)")});
+  if (with_force) {
+    Field f = of(Kind::Vector, "force", nullptr, "N", "force on each selected vertex");
+    f.required = true;
+    s.fields.push_back(f);
+  }
+  return s;
+}
+
+Schema make_transfer() {
+  return schema("transfer",
+                {choice("scheme", "barycentric", {"barycentric", "average", "consistent"},
+                        "how spline-point forces reach the mesh (DESIGN.md §1)"),
+                 positive("radius", 2.0, "", "neighbourhood radius for average/consistent"),
+                 choice("radius_unit", "edges", {"edges", "m"},
+                        "radius in mean edge lengths or in scene units"),
+                 boolean("snap", false, "move spline points just outside the mesh onto it")});
+}
+
+Schema make_activation() {
+  Schema s = schema("activation");
+  s.discriminator = "type";
+  Field a = of(Kind::Numbers, "alpha", 1.0, "", "contraction factor, one or one per segment");
+  a.lo = 0, a.lo_open = true, a.hi = 10;
+  s.variants["constant"] = {a};
+  s.variant_docs["constant"] = "alpha fixed in time";
+  return s;
+}
+
+Schema make_key() {
+  Field a = of(Kind::Numbers, "alpha", nullptr, "", "one value or one per segment");
+  a.lo = 0, a.lo_open = true, a.hi = 10, a.required = true;
+  Field t = num("time", nullptr, "s", 0, inf, "time of the key");
+  t.required = true;
+  return schema("key", {t, a});
+}
+
+Schema make_body() {
+  Field off = of(Kind::Numbers, "offset", 0.0, "",
+                 "across the body: w in [-1, 1] (2D; -1 right, +1 left side), [w1, w2] in 3D");
+  off.lo = -1, off.hi = 1;
+  return schema("body",
+                {off, num("from", 0.05, "", 0, 1, "start along the body axis (0 = x min end)"),
+                 num("to", 0.95, "", 0, 1, "end along the body axis"),
+                 integer("count", 5, 2, 10000, "number of control points")});
+}
+
+Schema make_spline(const Schema& transfer, const Schema& activation, const Schema& body) {
+  Field cp = of(Kind::Matrix, "control_points", nullptr, "m",
+                "control points in scene coordinates (or give body)");
+  cp.min_items = 2;
+  return schema(
+      "spline",
+      {of(Kind::String, "name", nullptr, "", "label used in reports (default spline N)"), cp,
+       object("body", body, "control points relative to a generated body", nullptr),
+       choice("basis", "catmull-rom", {"linear", "catmull-rom", "bspline"}, "spline basis (eq. 1)"),
+       integer("segments", 40, 1, 100000, "spline segments n (n + 1 spline points)"),
+       num("kappa", nullptr, "N", 0, inf, "stiffness modulus: k_i = kappa / l0_i (default 1000)"),
+       num("eta", nullptr, "N s", 0, inf, "damping modulus: c_i = eta / l0_i (default 0)"),
+       num("k", nullptr, "N/m", 0, inf, "raw per-segment stiffness (instead of kappa)"),
+       num("c", nullptr, "N s/m", 0, inf, "raw per-segment damping (instead of eta)"),
+       object("transfer", transfer, "force transfer to the mesh"),
+       object("activation", activation, "alpha over time", json{{"type", "constant"}})});
+}
+
+Schema make_integrator() {
+  return schema(
+      "integrator",
+      {choice("type", "implicit-euler", {"symplectic-euler", "implicit-euler", "static"},
+              "time stepping"),
+       num("dt", 1e-3, "s", 0, 1, "time step", true),
+       integer("newton_iterations", 1, 1, 100, "implicit Euler: Newton steps per step"),
+       num("newton_tolerance", 1e-8, "", 0, 1, "relative residual that ends Newton early", true),
+       integer("static_iterations", 50, 1, 1000, "static: Newton steps at most"),
+       boolean("implicit_splines", true,
+               "implicit Euler: spline springs in the system matrix (W^T H B)")});
+}
+
+Schema make_outputs() {
+  return schema("outputs",
+                {boolean("state", true, "write state.json (final positions, velocities, spline)"),
+                 integer("series_every", 0, 0, 1e9, "record metrics every k steps (0 = off)")});
+}
+
+} // namespace
+
+const Schema& scene_schema() {
+  static const Schema mesh = make_mesh(), material = make_material(), box = make_box();
+  static const Schema pin = make_selection(box, false), load = make_selection(box, true);
+  static const Schema transfer = make_transfer(), key = make_key(), body = make_body();
+  static const Schema activation = [] {
+    Schema s = make_activation();
+    Field keys = base("keys", Kind::Objects, nullptr, "");
+    keys.object = &key, keys.required = true, keys.min_items = 1;
+    keys.doc = "keyframes, sorted by time; alpha is linear in between";
+    s.variants["keyframes"] = {keys};
+    s.variants["wave"] = {
+        num("amplitude", 0.2, "", 0, 1, "A: alpha = 1 - A max(0, sin(...))", false, true),
+        positive("wavelength", 0.5, "m", "lambda, along the spline's arc length"),
+        num("frequency", 1.0, "Hz", -inf, inf, "f (negative: wave runs backwards)"),
+        num("phase", 0.0, "rad", -inf, inf, "phase offset")};
+    return s;
+  }();
+  static const Schema spline = make_spline(transfer, activation, body);
+  static const Schema integrator = make_integrator(), outputs = make_outputs();
+  static const Schema scene = [&] {
+    Field dim = integer("dimension", 2, 2, 3, "2 (triangles) or 3 (tetrahedra)");
+    Field m = object("mesh", mesh, "the body", nullptr);
+    m.required = true;
+    Field grav = of(Kind::Vector, "gravity", nullptr, "m/s^2", "gravity (default zero)");
+    return schema("scene", {dim, m, object("material", material, "passive material"),
+                            objects("pins", pin, "vertices held at their rest position"),
+                            objects("loads", load, "constant nodal forces"), grav,
+                            objects("splines", spline, "activation splines"),
+                            object("integrator", integrator, "time integration"),
+                            num("duration", 1.0, "s", 0, 1e6, "simulated time"),
+                            object("outputs", outputs, "what a run writes besides report.json"),
+                            of(Kind::String, "description", nullptr, "", "free text for people")});
+  }();
+  return scene;
+}
+
+} // namespace actspline::app

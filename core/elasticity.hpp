@@ -1,0 +1,81 @@
+// Passive elasticity of the body: linear and co-rotational linear P1 finite elements.
+//
+// Per element, F = X_e G^T is the deformation gradient (G: D x (D+1) shape-function gradients at
+// rest) and the energy density is psi(eps) = mu eps:eps + lambda/2 tr(eps)^2 with
+//   linear:        eps = sym(F) - I                 (P = sigma(eps))
+//   co-rotational: eps = sym(R^T F) - I, R = the rotation closest to F  (P = R sigma(eps))
+// With R from the polar decomposition, P is the exact gradient of psi (McAdams et al. 2011), so
+// the force -w P G is the exact negative gradient of the energy. The stiffness used by implicit
+// steps is the rotated rest stiffness R K_e R^T ("stiffness warping"): symmetric, positive
+// semi-definite, and exact for the linear model.
+#pragma once
+
+#include "core/mesh.hpp"
+
+#include <vector>
+
+namespace actspline {
+
+enum class ElasticModel { Linear, Corotational };
+enum class PlaneModel { Stress, Strain }; ///< 2D only: thin slab (stress) or long prism (strain)
+
+struct Material {
+  double youngs = 1e5;   ///< Young's modulus E [Pa]
+  double poisson = 0.3;  ///< Poisson ratio nu [-], 0 <= nu < 0.5
+  double density = 1000; ///< mass density [kg/m^3]
+  ElasticModel model = ElasticModel::Corotational;
+  PlaneModel plane = PlaneModel::Stress;
+  double thickness = 0.1;        ///< out-of-plane thickness of a 2D body [m]
+  double rayleigh_mass = 0;      ///< mass-proportional damping a_M [1/s]: C = a_M M + b_K K
+  double rayleigh_stiffness = 0; ///< stiffness-proportional damping b_K [s]
+};
+
+template <int D> class Elasticity {
+public:
+  using S = Simplex<D>;
+  using Points = typename S::Points;
+  using ElementMat = typename S::ElementMat;
+
+  Elasticity(const Mesh<D>& mesh, const Material& material);
+
+  /// Lame parameters actually used (2D plane stress uses lambda* = 2 lambda mu / (lambda + 2 mu)).
+  double mu() const { return mu_; }
+  double lambda() const { return lambda_; }
+  /// Integration weight of element e: rest area x thickness (2D) or rest volume (3D) [m^3].
+  double weight(int e) const { return w_[e]; }
+  /// Lumped masses per vertex [kg].
+  const Eigen::VectorXd& masses() const { return mass_; }
+  bool is_linear() const { return model_ == ElasticModel::Linear; }
+
+  double energy(const Points& X) const; ///< total elastic energy [J]
+  /// Per-element strain energy density [J/m^3].
+  Eigen::VectorXd energy_density(const Points& X) const;
+  void add_forces(const Points& X, Points& F) const; ///< F += -dE/dX
+  /// F -= scale K(X) V: the stiffness (warped at X) applied to a vertex field, element by
+  /// element, without assembling (used for Rayleigh damping in explicit steps).
+  void add_stiffness_product(const Points& X, const Points& V, double scale, Points& F) const;
+  /// The element stiffness at X (for the linear model, the constant K_e).
+  ElementMat element_stiffness(int e, const Points& X) const;
+  /// Signed deformed measure over rest measure (det F) of element e; <= 0 means inverted.
+  double det_F(int e, const Points& X) const;
+  /// Index of the element with the smallest det F, and that value.
+  std::pair<int, double> worst_element(const Points& X) const;
+
+  const Mesh<D>& mesh() const { return *mesh_; }
+
+private:
+  typename S::Mat deformation_gradient(int e, const Points& X) const;
+  typename S::Mat rotation(const typename S::Mat& F) const;
+
+  const Mesh<D>* mesh_;
+  ElasticModel model_;
+  double mu_, lambda_;
+  Eigen::VectorXd w_, mass_;
+  std::vector<Eigen::Matrix<double, D, D + 1>> G_; // shape-function gradients per element
+  std::vector<ElementMat> Ke_;                     // rest stiffness per element
+};
+
+extern template class Elasticity<2>;
+extern template class Elasticity<3>;
+
+} // namespace actspline

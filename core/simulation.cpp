@@ -1,0 +1,506 @@
+#include "core/simulation.hpp"
+
+#include <Eigen/Geometry>
+
+#include <chrono>
+#include <cmath>
+#include <sstream>
+
+namespace actspline {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// Attributes wall time to the innermost running stage: entering a nested stage pauses the outer
+// one, so the stage times add up to the step time without double counting.
+template <class Timing> class StageScope {
+public:
+  StageScope(Timing& t, int& current, Clock::time_point& since, int stage)
+      : t_(t), current_(current), since_(since), prev_(current) {
+    switch_to(stage);
+    ++t_.calls[stage];
+  }
+  ~StageScope() { switch_to(prev_); }
+
+private:
+  void switch_to(int s) {
+    const auto now = Clock::now();
+    if (current_ >= 0) t_.seconds[current_] += std::chrono::duration<double>(now - since_).count();
+    since_ = now;
+    current_ = s;
+  }
+  Timing& t_;
+  int& current_;
+  Clock::time_point& since_;
+  int prev_;
+};
+
+thread_local int g_stage = -1;
+thread_local Clock::time_point g_since;
+
+template <int D> Eigen::Map<Eigen::VectorXd> flat(typename Simplex<D>::Points& X) {
+  return {X.data(), X.size()};
+}
+template <int D> Eigen::Map<const Eigen::VectorXd> flat(const typename Simplex<D>::Points& X) {
+  return {X.data(), X.size()};
+}
+
+} // namespace
+
+#define ACTSPLINE_STAGE(name) StageScope<Timing> stage_scope_##name(timing_, g_stage, g_since, name)
+
+template <int D>
+Simulation<D>::Simulation(std::shared_ptr<const Mesh<D>> mesh, SimulationSpec<D> spec)
+    : mesh_(std::move(mesh)), spec_(std::move(spec)), elastic_(*mesh_, spec_.material) {
+  const int nv = mesh_->n_vertices();
+  if (!(spec_.dt > 0)) throw Error("dt must be > 0");
+  x_ = mesh_->rest();
+  v_.setZero(D, nv);
+  pinned_vertex_.assign(nv, 0);
+  for (int p : spec_.pinned) {
+    if (p < 0 || p >= nv)
+      throw Error("pinned vertex " + std::to_string(p) + " does not exist (the mesh has " +
+                  std::to_string(nv) + " vertices)");
+    pinned_vertex_[p] = 1;
+  }
+  fixed_dof_.assign(size_t(D) * nv, 0);
+  for (int j = 0; j < nv; ++j)
+    for (int d = 0; d < D; ++d) fixed_dof_[D * j + d] = pinned_vertex_[j];
+  mass_dof_ = elastic_.masses().replicate(1, D).transpose().reshaped();
+  if (spec_.loads.cols() == 0)
+    loads_.setZero(D, nv);
+  else if (spec_.loads.cols() != nv)
+    throw Error("loads must give one force per vertex");
+  else
+    loads_ = spec_.loads;
+  gravity_force_ = spec_.gravity * elastic_.masses().transpose();
+  has_external_ = loads_.squaredNorm() > 0 || spec_.gravity.squaredNorm() > 0;
+  damping_ = spec_.material.rayleigh_mass > 0 || spec_.material.rayleigh_stiffness > 0;
+
+  // Stage (a): bind every spline once, on the rest mesh.
+  if (!spec_.splines.empty()) {
+    const SpatialGrid<D> grid(*mesh_);
+    for (int index = 0; index < int(spec_.splines.size()); ++index) try {
+        const auto& ss = spec_.splines[index];
+        SplineState st;
+        st.name = ss.name;
+        st.binding = bind(*mesh_, grid, ss.points, ss.bind, ss.name);
+        const auto& l0 = st.binding.l0;
+        const Eigen::Index n = l0.size();
+        st.coef.l0 = l0;
+        if (ss.raw) {
+          st.coef.k.setConstant(n, ss.k);
+          st.coef.c.setConstant(n, ss.c);
+        } else {
+          st.coef.k = ss.kappa * l0.cwiseInverse();
+          st.coef.c = ss.eta * l0.cwiseInverse();
+        }
+        st.damped = st.coef.c.maxCoeff() > 0;
+        st.activation = ss.activation;
+        auto check_size = [&](const Eigen::VectorXd& a, const char* what) {
+          if (a.size() != 1 && a.size() != n)
+            throw Error(ss.name + ": " + what + " has " + std::to_string(a.size()) +
+                        " values; give 1 or one per segment (" + std::to_string(n) + ")");
+        };
+        if (st.activation.kind == Activation::Kind::Constant)
+          check_size(st.activation.alpha, "alpha");
+        for (auto& k : st.activation.keys) check_size(k.alpha, "keyframe alpha");
+        if (st.activation.kind == Activation::Kind::Keyframes && st.activation.keys.empty())
+          throw Error(ss.name + ": keyframes need at least one key");
+        st.s_mid.resize(n);
+        double s = 0;
+        for (Eigen::Index i = 0; i < n; ++i) st.s_mid[i] = s + 0.5 * l0[i], s += l0[i];
+        st.activation.evaluate(0.0, st.s_mid, st.alpha);
+        st.binding.B.apply(x_, st.p);
+        st.vp.setZero(D, n + 1);
+        st.f.setZero(D, n + 1);
+        splines_.push_back(std::move(st));
+      } catch (const SplineError&) {
+        throw;
+      } catch (const Error& e) {
+        throw SplineError(index, e.what());
+      }
+  }
+  // The spline Jacobian W^T H B is unsymmetric when W != B; it enters static solves always and
+  // implicit steps when implicit_splines is on.
+  const bool splines_in_matrix =
+      spec_.integrator == Integrator::Static ||
+      (spec_.integrator == Integrator::ImplicitEuler && spec_.implicit_splines);
+  for (const auto& s : splines_)
+    use_lu_ = use_lu_ || (splines_in_matrix && !s.binding.same_operator);
+}
+
+template <int D> void Simulation<D>::set_state(const Points& x, const Points& v) {
+  if (x.cols() != x_.cols() || v.cols() != v_.cols()) throw Error("set_state: wrong size");
+  x_ = x;
+  v_ = v;
+  factor_valid_ = factor_valid_ && elastic_.is_linear();
+}
+
+template <int D>
+void Simulation<D>::compute_spline_forces(const Points& x, const Points& v, double t, Points& F) {
+  for (auto& s : splines_) {
+    if (!s.activation.constant_in_time()) {
+      ACTSPLINE_STAGE(kActivation);
+      s.activation.evaluate(t, s.s_mid, s.alpha);
+    }
+    {
+      ACTSPLINE_STAGE(kSplineForces);
+      s.binding.B.apply(x, s.p); // the spline moves with the mesh: p = B x
+      if (s.damped) s.binding.B.apply(v, s.vp);
+      spline_forces<D>(s.p, s.vp, s.coef, s.alpha, s.damped, s.f);
+    }
+    {
+      ACTSPLINE_STAGE(kTransfer);
+      s.binding.W.add_transpose(s.f, F); // F_act = W^T f
+    }
+  }
+}
+
+template <int D>
+void Simulation<D>::total_force(const Points& x, const Points& v, double t, Points& F) {
+  F = loads_;
+  if (spec_.gravity.squaredNorm() > 0) F += gravity_force_;
+  compute_spline_forces(x, v, t, F);
+  elastic_.add_forces(x, F);
+  if (damping_) {
+    const auto& m = spec_.material;
+    if (m.rayleigh_mass > 0) F -= m.rayleigh_mass * v * elastic_.masses().asDiagonal();
+    if (m.rayleigh_stiffness > 0) elastic_.add_stiffness_product(x, v, m.rayleigh_stiffness, F);
+  }
+}
+
+template <int D> void Simulation<D>::build_spline_slots() {
+  // The spline springs couple every vertex that receives a segment's force (rows i, i+1 of W)
+  // with every vertex that moves its end points (rows i, i+1 of B).
+  std::vector<std::pair<int, int>> couplings;
+  for (const auto& s : splines_) {
+    const auto &B = s.binding.B, &W = s.binding.W;
+    for (int i = 0; i + 1 < B.rows(); ++i)
+      for (int r = i; r <= i + 1; ++r)
+        for (int a = W.offset[r]; a < W.offset[r + 1]; ++a)
+          for (int c = i; c <= i + 1; ++c)
+            for (int b = B.offset[c]; b < B.offset[c + 1]; ++b)
+              couplings.emplace_back(W.vertex[a], B.vertex[b]);
+  }
+  A_ = std::make_unique<SystemMatrix<D>>(*mesh_, couplings);
+  spline_slots_.clear();
+  for (const auto& s : splines_) {
+    SplineSlots sl;
+    const auto &B = s.binding.B, &W = s.binding.W;
+    for (int i = 0; i + 1 < B.rows(); ++i) {
+      for (int r = i; r <= i + 1; ++r)
+        for (int a = W.offset[r]; a < W.offset[r + 1]; ++a)
+          for (int c = i; c <= i + 1; ++c)
+            for (int b = B.offset[c]; b < B.offset[c + 1]; ++b) {
+              const int j = W.vertex[a], k = B.vertex[b];
+              sl.coef.push_back(0.5 * W.weight[a] * B.weight[b] * (r == c ? 1.0 : -1.0));
+              for (int p = 0; p < D; ++p)
+                for (int q = 0; q < D; ++q) sl.slot.push_back(A_->index(D * j + p, D * k + q));
+              for (int p = 0; p < D; ++p)
+                for (int q = 0; q < D; ++q) sl.slot.push_back(A_->index(D * k + q, D * j + p));
+            }
+      sl.offset.push_back(int(sl.coef.size()));
+    }
+    spline_slots_.push_back(std::move(sl));
+  }
+}
+
+template <int D>
+void Simulation<D>::assemble(const Points& x, double mass_scale, double elastic_scale,
+                             double spline_k, double spline_c, bool with_splines) {
+  if (!A_) build_spline_slots();
+  A_->set_zero();
+  for (int e = 0; e < mesh_->n_elements(); ++e)
+    A_->add_element(e, elastic_.element_stiffness(e, x), elastic_scale);
+  A_->add_diagonal(mass_scale * mass_dof_);
+  if (with_splines) {
+    // Spline springs: -dF_act/dx = W^T H B (H the PSD-projected segment Hessians). Symmetric
+    // when B = W (LDLT); otherwise the exact unsymmetric Jacobian goes to a sparse LU.
+    Points p;
+    for (size_t si = 0; si < splines_.size(); ++si) {
+      const auto& s = splines_[si];
+      const auto& sl = spline_slots_[si];
+      s.binding.B.apply(x, p);
+      for (int i = 0; i + 1 < int(p.cols()); ++i) {
+        const Vec d = p.col(i + 1) - p.col(i);
+        typename S::Mat H = spline_k * segment_hessian<D>(d, s.coef.l0[i], s.coef.k[i], s.alpha[i]);
+        if (s.damped && spline_c != 0) H += spline_c * segment_damping<D>(d, s.coef.c[i]);
+        for (int e = sl.offset[i]; e < sl.offset[i + 1]; ++e) {
+          const int* slot = &sl.slot[size_t(e) * 2 * D * D];
+          if (use_lu_)
+            for (int pq = 0; pq < D * D; ++pq)
+              A_->add_at(slot[pq], 2 * sl.coef[e] * H(pq / D, pq % D));
+          else
+            for (int pq = 0; pq < D * D; ++pq) {
+              const double v = sl.coef[e] * H(pq / D, pq % D);
+              A_->add_at(slot[pq], v);
+              A_->add_at(slot[D * D + pq], v);
+            }
+        }
+      }
+    }
+  }
+  A_->eliminate(fixed_dof_);
+}
+
+template <int D> void Simulation<D>::factorize() {
+  if (!pattern_analyzed_) {
+    if (use_lu_)
+      lu_.analyzePattern(A_->matrix());
+    else
+      ldlt_.analyzePattern(A_->matrix());
+    pattern_analyzed_ = true;
+  }
+  bool ok;
+  if (use_lu_) {
+    lu_.factorize(A_->matrix());
+    ok = lu_.info() == Eigen::Success;
+  } else {
+    ldlt_.factorize(A_->matrix());
+    ok = ldlt_.info() == Eigen::Success;
+  }
+  ++timing_.factorizations;
+  if (!ok) {
+    std::ostringstream os;
+    os << "step " << steps_ << ": the implicit system matrix could not be factorised";
+    throw NumericalError(os.str());
+  }
+  factor_valid_ = true;
+}
+
+template <int D> void Simulation<D>::flatten_solve(const Points& rhs, Points& out) {
+  Points r = rhs;
+  for (int j = 0; j < int(r.cols()); ++j)
+    if (pinned_vertex_[j]) r.col(j).setZero();
+  out.resize(D, r.cols());
+  if (use_lu_)
+    flat<D>(out) = lu_.solve(flat<D>(r));
+  else
+    flat<D>(out) = ldlt_.solve(flat<D>(r));
+  ++timing_.solves;
+}
+
+template <int D> void Simulation<D>::step_symplectic() {
+  ACTSPLINE_STAGE(kIntegrate); // elastic forces and the update; spline stages nest inside
+  const double h = spec_.dt;
+  Points F;
+  total_force(x_, v_, t_, F);
+  v_ += h * F * elastic_.masses().cwiseInverse().asDiagonal();
+  for (int j = 0; j < int(v_.cols()); ++j)
+    if (pinned_vertex_[j]) v_.col(j).setZero();
+  x_ += h * v_;
+}
+
+template <int D> void Simulation<D>::step_implicit() {
+  ACTSPLINE_STAGE(kIntegrate);
+  const double h = spec_.dt, t1 = t_ + h;
+  const auto& m = spec_.material;
+  // (M + h C + h^2 K) dv = h (f - h K v), with C = a_M M + b_K K.
+  const double mass_scale = 1 + h * m.rayleigh_mass, stiff_scale = h * m.rayleigh_stiffness + h * h;
+  const bool with_splines = spec_.implicit_splines && !splines_.empty();
+  auto update_matrix = [&](const Points& x) {
+    if (elastic_.is_linear() && !with_splines && factor_valid_ && factor_dt_ == h) return; // reuse
+    assemble(x, mass_scale, stiff_scale, h * h, h, with_splines);
+    factorize();
+    factor_dt_ = h;
+  };
+  Points F, rhs, dv;
+  total_force(x_, v_, t1, F);
+  rhs = F;
+  elastic_.add_stiffness_product(x_, v_, h, rhs); // f - h K v
+  update_matrix(x_);
+  flatten_solve(h * rhs, dv);
+  Points v1 = v_ + dv;
+  ++timing_.newton_iterations;
+  // Further Newton steps on r(v1) = M (v1 - v) - h f(x + h v1, v1).
+  const double ref = h * F.norm() + 1e-300;
+  for (int it = 1; it < spec_.newton_iterations; ++it) {
+    const Points x1 = x_ + h * v1;
+    total_force(x1, v1, t1, F);
+    Points g = (v1 - v_) * elastic_.masses().asDiagonal() - h * F;
+    for (int j = 0; j < int(g.cols()); ++j)
+      if (pinned_vertex_[j]) g.col(j).setZero();
+    if (g.norm() <= spec_.newton_tolerance * ref) break;
+    update_matrix(x1);
+    flatten_solve(-g, dv);
+    v1 += dv;
+    ++timing_.newton_iterations;
+  }
+  v_ = v1;
+  x_ += h * v_;
+}
+
+template <int D> void Simulation<D>::step_static() {
+  ACTSPLINE_STAGE(kIntegrate);
+  const double t1 = t_ + spec_.dt;
+  // Newton on f(x) = 0 with the (warped) stiffness plus a tiny mass shift mu M that keeps the
+  // matrix definite for free bodies; self-equilibrated spline forces have no component along the
+  // rigid modes, so the shift does not move the solution.
+  const double mu = 1e-10 * elastic_.element_stiffness(0, x_).diagonal().mean() /
+                    (elastic_.masses().mean() + 1e-300);
+  const Points zero = Points::Zero(D, x_.cols());
+  Points F, dx, trial, Ft;
+  auto free_norm = [&](Points G) {
+    for (int j = 0; j < int(G.cols()); ++j)
+      if (pinned_vertex_[j]) G.col(j).setZero();
+    return G.norm();
+  };
+  total_force(x_, zero, t1, F);
+  double r = free_norm(F);
+  for (int it = 0; it < spec_.static_iterations; ++it) {
+    // Converged when the residual is small against the applied forces (their W^T f is current).
+    Points applied = loads_ + activation_forces();
+    if (spec_.gravity.squaredNorm() > 0) applied += gravity_force_;
+    const double ref = applied.norm() + 1e-12 * mesh_->mean_edge_length() * spec_.material.youngs;
+    if (r <= spec_.newton_tolerance * ref) break;
+    assemble(x_, mu, 1.0, 1.0, 0.0, true);
+    factorize();
+    flatten_solve(F, dx);
+    ++timing_.newton_iterations;
+    // Backtracking on the residual norm.
+    double s = 1.0;
+    for (int ls = 0; ls < 12; ++ls, s *= 0.5) {
+      trial = x_ + s * dx;
+      total_force(trial, zero, t1, Ft);
+      if (free_norm(Ft) < r || ls == 11) break;
+    }
+    x_ = trial;
+    F = Ft;
+    r = free_norm(F);
+  }
+  v_.setZero();
+}
+
+template <int D> void Simulation<D>::check(const char* stage) const {
+  if (x_.allFinite() && v_.allFinite()) return;
+  std::ostringstream os;
+  os << "step " << steps_ + 1 << " (t = " << t_ + spec_.dt << " s): stage " << stage
+     << " produced a non-finite state";
+  // Name the worst element and segment of the last good state, where to look first.
+  const auto [e, det] = elastic_.worst_element(x_.allFinite() ? x_ : mesh_->rest());
+  os << "; smallest det F " << det << " in element " << e;
+  double worst = 0;
+  std::string where;
+  for (const auto& s : splines_)
+    for (Eigen::Index i = 0; i < s.coef.l0.size(); ++i) {
+      const double l = (s.p.col(i + 1) - s.p.col(i)).norm();
+      const double strain = std::abs(l / s.coef.l0[i] - 1);
+      if (!(strain <= worst)) worst = strain, where = s.name + " segment " + std::to_string(i);
+    }
+  if (!where.empty()) os << "; largest spline strain " << worst << " in " << where;
+  os << " (try a smaller dt or the implicit integrator)";
+  throw NumericalError(os.str());
+}
+
+template <int D> void Simulation<D>::step() {
+  const Points x_good = x_, v_good = v_;
+  try {
+    switch (spec_.integrator) {
+    case Integrator::SymplecticEuler:
+      step_symplectic();
+      break;
+    case Integrator::ImplicitEuler:
+      step_implicit();
+      break;
+    case Integrator::Static:
+      step_static();
+      break;
+    }
+    ACTSPLINE_STAGE(kGuard);
+    check("integrate");
+  } catch (const NumericalError&) {
+    x_ = x_good;
+    v_ = v_good;
+    throw;
+  }
+  t_ += spec_.dt;
+  ++steps_;
+}
+
+template <int D> typename Simulation<D>::Points Simulation<D>::spline_points(int s) const {
+  Points p;
+  splines_[s].binding.B.apply(x_, p);
+  return p;
+}
+
+template <int D> typename Simulation<D>::Points Simulation<D>::activation_forces() const {
+  Points F = Points::Zero(D, x_.cols());
+  for (const auto& s : splines_) s.binding.W.add_transpose(s.f, F);
+  return F;
+}
+
+template <int D> double Simulation<D>::kinetic_energy() const {
+  return 0.5 * v_.colwise().squaredNorm().dot(elastic_.masses().transpose());
+}
+
+template <int D> double Simulation<D>::spline_energy() const {
+  double E = 0;
+  for (int s = 0; s < int(splines_.size()); ++s)
+    E += actspline::spline_energy<D>(spline_points(s), splines_[s].coef, splines_[s].alpha);
+  return E;
+}
+
+template <int D> typename Simulation<D>::Vec Simulation<D>::linear_momentum() const {
+  return v_ * elastic_.masses();
+}
+
+template <int D> Eigen::VectorXd Simulation<D>::angular_momentum() const {
+  const auto& m = elastic_.masses();
+  if constexpr (D == 2) {
+    double L = 0;
+    for (int j = 0; j < int(x_.cols()); ++j)
+      L += m[j] * (x_(0, j) * v_(1, j) - x_(1, j) * v_(0, j));
+    return Eigen::VectorXd::Constant(1, L);
+  } else {
+    Eigen::Vector3d L = Eigen::Vector3d::Zero();
+    for (int j = 0; j < int(x_.cols()); ++j)
+      L += m[j] * Eigen::Vector3d(x_.col(j)).cross(Eigen::Vector3d(v_.col(j)));
+    return L;
+  }
+}
+
+template <int D> double Simulation<D>::max_displacement() const {
+  return (x_ - mesh_->rest()).colwise().norm().maxCoeff();
+}
+
+template <int D> double Simulation<D>::spline_length(int s) const {
+  const Points p = spline_points(s);
+  double L = 0;
+  for (int i = 0; i + 1 < int(p.cols()); ++i) L += (p.col(i + 1) - p.col(i)).norm();
+  return L;
+}
+
+template <int D> std::vector<std::pair<std::string, std::string>> Simulation<D>::skipped() const {
+  std::vector<std::pair<std::string, std::string>> s;
+  if (splines_.empty()) {
+    s.emplace_back("spline_forces", "the scene has no splines");
+    s.emplace_back("transfer", "the scene has no splines");
+  }
+  bool any_varying = false, any_damped = false;
+  for (const auto& sp : splines_) {
+    any_varying = any_varying || !sp.activation.constant_in_time();
+    any_damped = any_damped || sp.damped;
+  }
+  if (!splines_.empty() && !any_varying)
+    s.emplace_back("activation", "alpha is constant in time: evaluated once at bind time");
+  if (!splines_.empty() && !any_damped)
+    s.emplace_back("spline_damping",
+                   "eta = 0 for every spline: spline-point velocities not computed");
+  if (!damping_) s.emplace_back("rayleigh_damping", "a_M = b_K = 0");
+  if (!has_external_) s.emplace_back("external_forces", "no gravity and no loads");
+  if (spec_.integrator == Integrator::ImplicitEuler && elastic_.is_linear() &&
+      (splines_.empty() || !spec_.implicit_splines)) {
+    std::ostringstream os;
+    os << "linear material at fixed dt: the matrix was factorised " << timing_.factorizations
+       << " time(s) for " << timing_.solves << " solve(s)";
+    s.emplace_back("refactorisation", os.str());
+  }
+  return s;
+}
+
+template class Simulation<2>;
+template class Simulation<3>;
+
+} // namespace actspline

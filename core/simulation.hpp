@@ -1,0 +1,178 @@
+// The simulation loop of Figure 2: bind once, then per step
+//   p, v_p = B x, B v          f = spline_forces(p, v_p, alpha(t))          (stage b)
+//   F_act  = W^T f                                                          (stage c)
+//   x, v   = integrate(M, C, k, F_ext + F_act)                              (stage d)
+// Each stage is timed on its own; what a scene does not need is skipped and listed.
+#pragma once
+
+#include "core/activation.hpp"
+#include "core/binding.hpp"
+#include "core/elasticity.hpp"
+#include "core/spline.hpp"
+#include "core/spline_forces.hpp"
+#include "core/system_matrix.hpp"
+
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseLU>
+
+#include <array>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace actspline {
+
+enum class Integrator {
+  SymplecticEuler, ///< explicit: v += h M^-1 f(x, v); x += h v
+  ImplicitEuler,   ///< linearised backward Euler, Newton steps on request
+  Static,          ///< quasi-static: each step solves the equilibrium at the step's activation
+};
+
+/// One spline as the scene gives it: its rest spline points and how it acts.
+template <int D> struct SplineSpec {
+  std::string name = "spline";
+  typename Simplex<D>::Points points; ///< D x (n+1) spline points at rest
+  BindOptions bind;
+  /// Resolution-independent moduli (k_i = kappa / l0_i, c_i = eta / l0_i) unless raw is set.
+  double kappa = 1000; ///< [N]
+  double eta = 0;      ///< [N s]
+  bool raw = false;    ///< use k and c per segment as given
+  double k = 0;        ///< [N/m], when raw
+  double c = 0;        ///< [N s/m], when raw
+  Activation activation;
+};
+
+template <int D> struct SimulationSpec {
+  Material material;
+  std::vector<SplineSpec<D>> splines;
+  std::vector<int> pinned;           ///< vertices held at their rest position
+  typename Simplex<D>::Points loads; ///< D x #V nodal forces [N] (empty: none)
+  typename Simplex<D>::Vec gravity = Simplex<D>::Vec::Zero(); ///< [m/s^2]
+  Integrator integrator = Integrator::ImplicitEuler;
+  double dt = 1e-3;               ///< [s]
+  int newton_iterations = 1;      ///< implicit Euler: Newton steps per time step
+  double newton_tolerance = 1e-8; ///< relative residual at which Newton stops early
+  int static_iterations = 50;     ///< static: Newton steps at most per solve
+  /// Implicit Euler: include the spline springs in the system matrix through W^T H B (stable for
+  /// stiff splines; the matrix then changes every step). Static solves always include them.
+  bool implicit_splines = true;
+};
+
+/// Names of the timed stages, in the order they run.
+enum Stage { kActivation, kSplineForces, kTransfer, kIntegrate, kGuard, kStageCount };
+inline constexpr std::array<const char*, kStageCount> kStageNames = {
+    "activation", "spline_forces", "transfer", "integrate", "guard"};
+
+/// A run that went numerically wrong: NaN/Inf or an inverted element after a step.
+struct NumericalError : Error {
+  using Error::Error;
+};
+
+template <int D> class Simulation {
+public:
+  using S = Simplex<D>;
+  using Vec = typename S::Vec;
+  using Points = typename S::Points;
+
+  /// Binds every spline (stage a). Throws Error on a bad spline or parameters.
+  Simulation(std::shared_ptr<const Mesh<D>> mesh, SimulationSpec<D> spec);
+
+  /// Advances one time step dt. Throws NumericalError (state left at the last good step).
+  void step();
+
+  // --- State (read-only snapshots for render and metrics) ---
+  const Mesh<D>& mesh() const { return *mesh_; }
+  const SimulationSpec<D>& spec() const { return spec_; }
+  const Elasticity<D>& elasticity() const { return elastic_; }
+  const Points& x() const { return x_; }
+  const Points& v() const { return v_; }
+  double time() const { return t_; }
+  long steps() const { return steps_; }
+  void set_state(const Points& x, const Points& v);
+
+  struct SplineState {
+    std::string name;
+    Binding<D> binding;
+    SegmentCoefficients coef;
+    Activation activation;
+    Eigen::VectorXd s_mid; ///< arc length of each segment's mid-point at rest [m]
+    Eigen::VectorXd alpha; ///< current contraction factors
+    Points p, vp, f;       ///< spline points, their velocities and forces (last computed)
+    bool damped = false;
+  };
+  const std::vector<SplineState>& splines() const { return splines_; }
+  /// Spline-point positions p = B x of spline s for the current state.
+  Points spline_points(int s) const;
+  /// Total spline force transferred to the vertices, F_act = W^T f (D x #V), current state.
+  Points activation_forces() const;
+
+  // --- Metrics ---
+  double kinetic_energy() const;
+  double elastic_energy() const { return elastic_.energy(x_); }
+  double spline_energy() const;
+  Vec linear_momentum() const;
+  /// z-component in 2D (size 1), vector in 3D (size 3), about the origin.
+  Eigen::VectorXd angular_momentum() const;
+  double max_displacement() const;
+  double spline_length(int s) const;
+
+  // --- Cost accounting ---
+  struct Timing {
+    std::array<double, kStageCount> seconds{}; ///< accumulated wall time per stage
+    std::array<long, kStageCount> calls{};
+    long factorizations = 0; ///< numeric factorisations of the implicit matrix
+    long solves = 0;         ///< linear solves
+    long newton_iterations = 0;
+  };
+  const Timing& timing() const { return timing_; }
+  /// (stage or work, reason) pairs for what this scene does not need.
+  std::vector<std::pair<std::string, std::string>> skipped() const;
+
+private:
+  void compute_spline_forces(const Points& x, const Points& v, double t, Points& Fact);
+  void total_force(const Points& x, const Points& v, double t, Points& F);
+  /// A = mass_scale M + elastic_scale K(x) [+ spline_k W^T H B + spline_c W^T C_s B].
+  void assemble(const Points& x, double mass_scale, double elastic_scale, double spline_k,
+                double spline_c, bool with_splines);
+  void build_spline_slots();
+  void factorize();
+  void step_symplectic();
+  void step_implicit();
+  void step_static();
+  void check(const char* stage) const;
+  void flatten_solve(const Points& rhs, Points& out);
+
+  std::shared_ptr<const Mesh<D>> mesh_;
+  SimulationSpec<D> spec_;
+  Elasticity<D> elastic_;
+  std::vector<SplineState> splines_;
+  Points x_, v_, loads_, gravity_force_;
+  std::vector<char> pinned_vertex_, fixed_dof_;
+  Eigen::VectorXd mass_dof_;
+  double t_ = 0;
+  long steps_ = 0;
+  bool damping_ = false;      // Rayleigh damping present
+  bool has_external_ = false; // loads or gravity
+
+  // Implicit solver state.
+  std::unique_ptr<SystemMatrix<D>> A_;
+  // Per spline and segment: the (coefficient, first value slot) pairs of W^T H B, see assemble.
+  struct SplineSlots {
+    std::vector<int> offset{0}; // entries of segment i: offset[i] .. offset[i+1]
+    std::vector<double> coef;   // 0.5 w_rj b_ck (+1 if r == c else -1)
+    std::vector<int> slot;      // D*D slots of block (j,k), then D*D of block (k,j)
+  };
+  std::vector<SplineSlots> spline_slots_;
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt_;
+  Eigen::SparseLU<Eigen::SparseMatrix<double>> lu_;
+  bool use_lu_ = false; // unsymmetric matrix (a spline with W != B in the matrix)
+  bool pattern_analyzed_ = false, factor_valid_ = false;
+  double factor_dt_ = 0;
+  Timing timing_;
+};
+
+extern template class Simulation<2>;
+extern template class Simulation<3>;
+
+} // namespace actspline

@@ -1,0 +1,257 @@
+#include "core/spline.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace actspline {
+
+template <int D>
+Spline<D>::Spline(std::vector<Vec> control_points, Basis basis)
+    : g_(std::move(control_points)), basis_(basis) {
+  if (g_.size() < 2) throw Error("a spline needs at least 2 control points");
+  for (auto& g : g_)
+    if (!g.allFinite()) throw Error("a spline control point is not finite");
+  if (basis_ == Basis::BSpline) {
+    const int K = int(g_.size());
+    degree_ = std::min(3, K - 1);
+    // Clamped uniform knots: degree+1 zeros, interior 1..K-degree-1, degree+1 copies of the end.
+    const int spans = K - degree_;
+    for (int i = 0; i <= degree_; ++i) knots_.push_back(0.0);
+    for (int i = 1; i < spans; ++i) knots_.push_back(double(i) / spans);
+    for (int i = 0; i <= degree_; ++i) knots_.push_back(1.0);
+  }
+}
+
+namespace {
+
+// Cox-de Boor: values (and first derivatives) of all B-spline basis functions of degree p at u.
+void bspline_basis(const std::vector<double>& t, int p, int K, double u, Eigen::VectorXd& N,
+                   Eigen::VectorXd* dN) {
+  // Span index s with t[s] <= u < t[s+1], u = 1 belonging to the last non-empty span.
+  int s = p;
+  while (s + 1 < K && u >= t[s + 1]) ++s;
+  // Triangular table of degree-0..p functions that are non-zero on span s.
+  std::vector<double> left(p + 1), right(p + 1), Nd(p + 1, 0.0), Nprev(p + 1, 0.0);
+  Nd[0] = 1.0;
+  for (int j = 1; j <= p; ++j) {
+    left[j] = u - t[s + 1 - j];
+    right[j] = t[s + j] - u;
+    Nprev = Nd;
+    double saved = 0.0;
+    for (int r = 0; r < j; ++r) {
+      const double tmp = Nprev[r] / (right[r + 1] + left[j - r]);
+      Nd[r] = saved + right[r + 1] * tmp;
+      saved = left[j - r] * tmp;
+    }
+    Nd[j] = saved;
+  }
+  N.setZero(K);
+  for (int r = 0; r <= p; ++r) N[s - p + r] = Nd[r];
+  if (dN) {
+    // Derivative from the degree p-1 values held in Nprev: N'_{i,p} = p (N_{i,p-1}/(t_{i+p}-t_i)
+    // - N_{i+1,p-1}/(t_{i+p+1}-t_{i+1})).
+    dN->setZero(K);
+    if (p == 0) return;
+    for (int r = 0; r <= p; ++r) {
+      const int i = s - p + r;
+      double v = 0.0;
+      if (r >= 1) {
+        const double den = t[i + p] - t[i];
+        if (den > 0) v += Nprev[r - 1] / den;
+      }
+      if (r <= p - 1) {
+        const double den = t[i + p + 1] - t[i + 1];
+        if (den > 0) v -= Nprev[r] / den;
+      }
+      (*dN)[i] = p * v;
+    }
+  }
+}
+
+// Catmull-Rom piece weights for the four points (P_{j-1}, P_j, P_{j+1}, P_{j+2}) at local tau.
+Eigen::Vector4d cr_weights(double t) {
+  const double t2 = t * t, t3 = t2 * t;
+  return {0.5 * (-t3 + 2 * t2 - t), 0.5 * (3 * t3 - 5 * t2 + 2), 0.5 * (-3 * t3 + 4 * t2 + t),
+          0.5 * (t3 - t2)};
+}
+Eigen::Vector4d cr_dweights(double t) {
+  const double t2 = t * t;
+  return {0.5 * (-3 * t2 + 4 * t - 1), 0.5 * (9 * t2 - 10 * t), 0.5 * (-9 * t2 + 8 * t + 1),
+          0.5 * (3 * t2 - 2 * t)};
+}
+
+// Maps global u to (piece j, local tau) for a curve of `pieces` uniform pieces.
+void piece(double u, int pieces, int& j, double& tau) {
+  const double x = std::clamp(u, 0.0, 1.0) * pieces;
+  j = std::min(int(std::floor(x)), pieces - 1);
+  tau = x - j;
+}
+
+// Adds Catmull-Rom piece weights into the global vector; the phantom end points
+// P_{-1} = 2 P_0 - P_1 and P_K = 2 P_{K-1} - P_{K-2} keep the weights a partition of unity.
+void scatter_cr(const Eigen::Vector4d& w, int j, int K, Eigen::VectorXd& out) {
+  for (int a = 0; a < 4; ++a) {
+    const int k = j - 1 + a;
+    if (k < 0) {
+      out[0] += 2 * w[a];
+      out[1] -= w[a];
+    } else if (k >= K) {
+      out[K - 1] += 2 * w[a];
+      out[K - 2] -= w[a];
+    } else {
+      out[k] += w[a];
+    }
+  }
+}
+
+} // namespace
+
+template <int D> void Spline<D>::weights(double u, Eigen::VectorXd& out) const {
+  const int K = int(g_.size());
+  u = std::clamp(u, 0.0, 1.0);
+  switch (basis_) {
+  case Basis::Linear: {
+    int j;
+    double tau;
+    piece(u, K - 1, j, tau);
+    out.setZero(K);
+    out[j] = 1 - tau;
+    out[j + 1] = tau;
+    return;
+  }
+  case Basis::CatmullRom: {
+    int j;
+    double tau;
+    piece(u, K - 1, j, tau);
+    out.setZero(K);
+    scatter_cr(cr_weights(tau), j, K, out);
+    return;
+  }
+  case Basis::BSpline:
+    bspline_basis(knots_, degree_, K, u, out, nullptr);
+    return;
+  }
+}
+
+template <int D> void Spline<D>::weight_derivatives(double u, Eigen::VectorXd& out) const {
+  const int K = int(g_.size());
+  u = std::clamp(u, 0.0, 1.0);
+  switch (basis_) {
+  case Basis::Linear: {
+    int j;
+    double tau;
+    piece(u, K - 1, j, tau);
+    out.setZero(K);
+    out[j] = -(K - 1);
+    out[j + 1] = K - 1;
+    return;
+  }
+  case Basis::CatmullRom: {
+    int j;
+    double tau;
+    piece(u, K - 1, j, tau);
+    out.setZero(K);
+    scatter_cr(cr_dweights(tau) * double(K - 1), j, K, out);
+    return;
+  }
+  case Basis::BSpline: {
+    Eigen::VectorXd N;
+    bspline_basis(knots_, degree_, K, u, N, &out);
+    return;
+  }
+  }
+}
+
+template <int D> typename Spline<D>::Vec Spline<D>::eval(double u) const {
+  Eigen::VectorXd w;
+  weights(u, w);
+  Vec p = Vec::Zero();
+  for (int k = 0; k < int(g_.size()); ++k) p += w[k] * g_[k];
+  return p;
+}
+
+template <int D> typename Spline<D>::Vec Spline<D>::tangent(double u) const {
+  Eigen::VectorXd w;
+  weight_derivatives(u, w);
+  Vec p = Vec::Zero();
+  for (int k = 0; k < int(g_.size()); ++k) p += w[k] * g_[k];
+  return p;
+}
+
+namespace {
+// 7-point Gauss-Legendre nodes and weights on [-1, 1].
+constexpr double kGLx[7] = {0.0,
+                            0.4058451513773971669066,
+                            -0.4058451513773971669066,
+                            0.7415311855993944398639,
+                            -0.7415311855993944398639,
+                            0.9491079123427585245262,
+                            -0.9491079123427585245262};
+constexpr double kGLw[7] = {0.4179591836734693877551, 0.3818300505051189449504,
+                            0.3818300505051189449504, 0.2797053914892766679015,
+                            0.2797053914892766679015, 0.1294849661693482520285,
+                            0.1294849661693482520285};
+} // namespace
+
+template <int D> double Spline<D>::arc(double u0, double u1) const {
+  // Gauss-Legendre on sub-intervals that never straddle a piece boundary (where the integrand
+  // may have a kink), 8 sub-intervals per piece: ample for cubics.
+  const int pieces = basis_ == Basis::BSpline ? int(g_.size()) - degree_ : int(g_.size()) - 1;
+  const int sub = 8 * pieces;
+  double total = 0;
+  const double a = std::min(u0, u1), b = std::max(u0, u1);
+  const int i0 = int(std::floor(a * sub)), i1 = std::min(sub - 1, int(std::floor(b * sub)));
+  for (int i = i0; i <= i1; ++i) {
+    const double lo = std::max(a, double(i) / sub), hi = std::min(b, double(i + 1) / sub);
+    if (hi <= lo) continue;
+    const double mid = 0.5 * (lo + hi), half = 0.5 * (hi - lo);
+    for (int q = 0; q < 7; ++q) total += kGLw[q] * half * tangent(mid + half * kGLx[q]).norm();
+  }
+  return u1 >= u0 ? total : -total;
+}
+
+template <int D> double Spline<D>::length() const {
+  return arc(0.0, 1.0);
+}
+
+template <int D>
+std::vector<typename Spline<D>::Vec>
+Spline<D>::sample_arclength(int n, double rel_tol, std::vector<double>* params) const {
+  if (n < 1) throw Error("a spline needs at least 1 segment");
+  const double L = length();
+  if (!(L > 0)) throw Error("spline has zero length (coincident control points)");
+  std::vector<Vec> out;
+  out.reserve(n + 1);
+  out.push_back(eval(0.0));
+  if (params) params->assign(1, 0.0);
+  double u_prev = 0.0, s_prev = 0.0;
+  for (int i = 1; i < n; ++i) {
+    const double target = L * i / n;
+    // Safeguarded Newton on s(u) = target, starting from the previous point plus one step.
+    double lo = u_prev, hi = 1.0, u = std::min(1.0, u_prev + 1.0 / n);
+    for (int it = 0; it < 100; ++it) {
+      const double r = s_prev + arc(u_prev, u) - target;
+      if (std::abs(r) <= 0.1 * rel_tol * L / n) break;
+      if (r > 0)
+        hi = u;
+      else
+        lo = u;
+      const double ds = tangent(u).norm();
+      double un = ds > 0 ? u - r / ds : 0.5 * (lo + hi);
+      if (!(un > lo && un < hi)) un = 0.5 * (lo + hi);
+      u = un;
+    }
+    out.push_back(eval(u));
+    if (params) params->push_back(u);
+    s_prev += arc(u_prev, u);
+    u_prev = u;
+  }
+  out.push_back(eval(1.0));
+  if (params) params->push_back(1.0);
+  return out;
+}
+
+template class Spline<2>;
+template class Spline<3>;
+
+} // namespace actspline
