@@ -58,7 +58,8 @@ void check_number(const Field& f, const json& v, bool integer, const std::string
   if (!v.is_number() || (integer && !v.is_number_integer()))
     throw SceneError(file, ptr,
                      std::string("must be ") + (integer ? "an integer" : "a number") +
-                         (std::isinf(f.lo) && std::isinf(f.hi) ? "" : " " + allowed(f)) + got(v));
+                         (std::isinf(f.lo) && std::isinf(f.hi) ? "" : allowed(f).substr(7)) +
+                         got(v));
   const double x = v.get<double>();
   if (!std::isfinite(x) || !in_range(f, x)) throw SceneError(file, ptr, allowed(f) + got(v));
 }

@@ -374,10 +374,15 @@ template <int D> void Simulation<D>::step_static() {
 }
 
 template <int D> void Simulation<D>::check(const char* stage) const {
-  if (x_.allFinite() && v_.allFinite()) return;
+  // A diverging explicit step can grow for a long time before it overflows: a vertex farther
+  // than 100 body sizes from its rest position counts as diverged too.
+  const double size = (mesh_->upper() - mesh_->lower()).norm();
+  const bool finite = x_.allFinite() && v_.allFinite();
+  if (finite && (x_ - mesh_->rest()).cwiseAbs().maxCoeff() <= 100 * size) return;
   std::ostringstream os;
   os << "step " << steps_ + 1 << " (t = " << t_ + spec_.dt << " s): stage " << stage
-     << " produced a non-finite state";
+     << (finite ? " moved a vertex more than 100 body sizes (diverging)"
+                : " produced a non-finite state");
   // Name the worst element and segment of the last good state, where to look first.
   const auto [e, det] = elastic_.worst_element(x_.allFinite() ? x_ : mesh_->rest());
   os << "; smallest det F " << det << " in element " << e;

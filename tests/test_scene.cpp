@@ -1,0 +1,277 @@
+// Scenes and the command line: bad input is rejected before anything runs, with the file, the
+// JSON pointer of the field and what is allowed, in one line; good input runs repeatably.
+#include "app/run.hpp"
+#include "app/scene_io.hpp"
+
+#include <doctest/doctest.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+using namespace actspline;
+using namespace actspline::app;
+namespace fs = std::filesystem;
+
+namespace {
+
+fs::path temp_dir() {
+  static const fs::path dir = [] {
+    fs::path d = fs::temp_directory_path() / ("actspline_test_scene_" + std::to_string(::getpid()));
+    fs::create_directories(d);
+    return d;
+  }();
+  return dir;
+}
+
+std::string write(const std::string& name, const std::string& text) {
+  const fs::path p = temp_dir() / name;
+  std::ofstream(p) << text;
+  return p.string();
+}
+
+// A small valid scene to start each case from.
+json bar() {
+  return json::parse(R"({
+    "dimension": 2,
+    "mesh": {"type": "rectangle", "length": 1.0, "height": 0.1, "nx": 10, "ny": 2},
+    "material": {"youngs": 1e5, "poisson": 0.3},
+    "splines": [{"body": {"offset": 0, "from": 0, "to": 1, "count": 2}, "basis": "linear",
+                 "segments": 10, "kappa": 1000,
+                 "activation": {"type": "constant", "alpha": 0.9}}],
+    "integrator": {"type": "implicit-euler", "dt": 0.001},
+    "duration": 0.01
+  })");
+}
+
+// The message a scene produces when it is loaded, validated, built and bound.
+std::string error_of(json j, const std::string& file = "scene.json") {
+  try {
+    const int dim = resolve(j, file);
+    if (dim == 2)
+      make_simulation(build_scene<2>(j, file), file);
+    else
+      make_simulation(build_scene<3>(j, file), file);
+  } catch (const std::exception& e) {
+    return e.what();
+  }
+  return "";
+}
+
+struct Result {
+  int status;
+  std::string out, err;
+};
+
+Result run_cli(const std::string& args) {
+  const std::string err_file = (temp_dir() / "stderr.txt").string();
+  const std::string cmd = std::string(ACTSPLINE_BINARY) + " " + args + " 2>" + err_file;
+  Result r{};
+  FILE* p = ::popen(cmd.c_str(), "r");
+  REQUIRE(p != nullptr);
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
+  const int st = ::pclose(p);
+  r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  std::ifstream in(err_file);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  r.err = ss.str();
+  return r;
+}
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+} // namespace
+
+TEST_CASE("the reference scene is valid") {
+  CHECK(error_of(bar()) == "");
+}
+
+TEST_CASE("an unknown key is an error naming its pointer and the allowed keys") {
+  json j = bar();
+  j["material"]["youngs_modulus"] = 1e5;
+  CHECK(error_of(j) == "scene.json: /material/youngs_modulus: unknown key; allowed here: youngs, "
+                       "poisson, density, model, plane, thickness, rayleigh_mass, "
+                       "rayleigh_stiffness");
+  json k = bar();
+  k["splines"][0]["activation"]["amplitude"] = 0.3; // a wave key on a constant activation
+  CHECK(error_of(k) ==
+        "scene.json: /splines/0/activation/amplitude: unknown key; allowed here: alpha");
+}
+
+TEST_CASE("an out-of-range value names the range and the value") {
+  json j = bar();
+  j["material"]["poisson"] = 0.7;
+  CHECK(error_of(j) == "scene.json: /material/poisson: must be >= 0 and < 0.5 (got 0.7)");
+  json k = bar();
+  k["integrator"]["dt"] = -1;
+  CHECK(error_of(k) == "scene.json: /integrator/dt: must be > 0 and <= 1 s (got -1)");
+  json a = bar();
+  a["splines"][0]["activation"]["alpha"] = json::array({0.9, 0.0});
+  CHECK(error_of(a) ==
+        "scene.json: /splines/0/activation/alpha/1: must be > 0 and <= 10 (got 0.0)");
+  json t = bar();
+  t["mesh"]["nx"] = 2.5;
+  CHECK(error_of(t) == "scene.json: /mesh/nx: must be an integer >= 1 and <= 100000 (got 2.5)");
+  json e = bar();
+  e["material"]["model"] = "neo-hookean";
+  CHECK(error_of(e) == "scene.json: /material/model: must be one of: linear, corotational (got "
+                       "\"neo-hookean\")");
+}
+
+TEST_CASE("a spline outside the mesh names the spline and the point") {
+  json j = bar();
+  j["splines"][0].erase("body");
+  j["splines"][0]["control_points"] = json::parse("[[0.5, 0.0], [1.02, 0.0]]");
+  const std::string e = error_of(j);
+  CHECK(e.rfind("scene.json: /splines/0: spline 0: spline point 10 at (", 0) == 0);
+  CHECK(e.find("lies outside the mesh (move the spline inside, or set snap to true)") !=
+        std::string::npos);
+  // With snap the same spline binds, and the report counts the snapped points.
+  j["splines"][0]["transfer"]["snap"] = true;
+  CHECK(error_of(j) == "");
+}
+
+TEST_CASE("an inverted inline element is rejected with its index") {
+  json j = bar();
+  j["mesh"] = json::parse(R"({"type": "inline",
+      "vertices": [[0, 0], [1, 0], [1, 1], [0, 1]],
+      "elements": [[0, 1, 2], [0, 3, 2]]})");
+  j["splines"] = json::array();
+  const std::string e = error_of(j);
+  CHECK(e.rfind("scene.json: /mesh/elements/1: element 1 is inverted (signed area -0.5", 0) == 0);
+  j["mesh"]["elements"][1] = json::parse("[0, 2, 7]");
+  CHECK(error_of(j) ==
+        "scene.json: /mesh/elements/1/2: must be a vertex index from 0 to 3 (got 7)");
+}
+
+TEST_CASE("malformed JSON gives the file, line and column") {
+  const std::string f =
+      write("broken.json", "{\n  \"dimension\": 2,\n  \"mesh\": {\"type\": }\n}\n");
+  try {
+    read_json(f);
+    FAIL("no error");
+  } catch (const std::exception& e) {
+    const std::string m = e.what();
+    CAPTURE(m);
+    CHECK(m.rfind(f + ":3:20: malformed JSON: ", 0) == 0);
+  }
+}
+
+TEST_CASE("missing and conflicting fields") {
+  json j = bar();
+  j.erase("mesh");
+  CHECK(error_of(j) == "scene.json: /mesh: missing (object required)");
+  json k = bar();
+  k["splines"][0]["k"] = 5.0;
+  CHECK(error_of(k) ==
+        "scene.json: /splines/0: give kappa/eta (resolution-independent) or k/c (per "
+        "segment), not both");
+  json v = bar();
+  v["gravity"] = json::array({0, -9.81, 0});
+  CHECK(error_of(v) ==
+        "scene.json: /gravity: must be an array of 2 numbers (the scene's dimension) "
+        "(got [0,-9.81,0])");
+  json a = bar();
+  a["splines"][0]["activation"]["alpha"] = json::array({0.9, 0.9, 0.9});
+  CHECK(error_of(a) == "scene.json: /splines/0: spline 0: alpha has 3 values; give 1 or one per "
+                       "segment (10)");
+}
+
+TEST_CASE("--set overrides a value before validation") {
+  json j = bar();
+  apply_overrides(j, {"/splines/0/activation/alpha=0.8", "/mesh/nx=20", "/material/model=linear"},
+                  "scene.json");
+  CHECK(j["splines"][0]["activation"]["alpha"] == 0.8);
+  CHECK(j["mesh"]["nx"] == 20);
+  CHECK(j["material"]["model"] == "linear");
+  CHECK(error_of(j) == "");
+  json k = bar();
+  apply_overrides(k, {"/material/youngs_modulus=3"}, "scene.json");
+  CHECK(error_of(k).find("/material/youngs_modulus: unknown key") != std::string::npos);
+}
+
+TEST_CASE("the command line: one-line errors, exit codes, nothing half-written") {
+  const fs::path out = temp_dir() / "cli_bad";
+  json j = bar();
+  j["material"]["poisson"] = 0.7;
+  const std::string f = write("bad.json", j.dump());
+  const Result r = run_cli("run " + f + " --out " + out.string());
+  CHECK(r.status == 2);
+  CHECK(r.err == "actspline: " + f + ": /material/poisson: must be >= 0 and < 0.5 (got 0.7)\n");
+  CHECK_FALSE(fs::exists(out / "report.json"));
+  const Result u = run_cli("run " + f + " --frobnicate");
+  CHECK(u.status == 2);
+  CHECK(u.err.rfind("actspline: unknown option --frobnicate\n", 0) == 0);
+  const Result m = run_cli("run " + (temp_dir() / "missing.json").string());
+  CHECK(m.status == 2);
+  CHECK(m.err ==
+        "actspline: " + (temp_dir() / "missing.json").string() + ": cannot open the file\n");
+}
+
+TEST_CASE("a run writes its report and state, repeatably, and --set and --steps act") {
+  const std::string f = write("good.json", bar().dump());
+  const fs::path a = temp_dir() / "run_a", b = temp_dir() / "run_b", c = temp_dir() / "run_c";
+  REQUIRE(run_cli("run " + f + " --out " + a.string()).status == 0);
+  REQUIRE(run_cli("run " + f + " --out " + b.string()).status == 0);
+  // Same scene, same numbers: the state is bit-identical between runs.
+  CHECK(slurp(a / "state.json") == slurp(b / "state.json"));
+  const json ra = json::parse(slurp(a / "report.json"));
+  CHECK(ra["status"] == "ok");
+  CHECK(ra["steps"] == 10);
+  CHECK(ra["vertices"] == 33);
+  CHECK(ra["elements"] == 40);
+  for (const char* k : {"spline_forces", "transfer", "integrate", "rest"})
+    CHECK(ra["stage_ms"].contains(k));
+  for (const char* k : {"linear_momentum", "angular_momentum", "kinetic_energy", "elastic_energy",
+                        "spline_energy", "max_displacement", "splines"})
+    CHECK(ra["metrics"].contains(k));
+  CHECK(ra["skipped"].size() >= 1);
+  // --steps replaces the duration; --set changes the physics.
+  REQUIRE(run_cli("run " + f + " --out " + c.string() +
+                  " --steps 3 --set /splines/0/activation/alpha=1")
+              .status == 0);
+  const json rc = json::parse(slurp(c / "report.json"));
+  CHECK(rc["steps"] == 3);
+  // alpha = 1 at rest: no spline force, nothing moves.
+  CHECK(rc["metrics"]["max_displacement"].get<double>() < 1e-15);
+  CHECK(ra["metrics"]["max_displacement"].get<double>() > 0.0);
+  // No temporary files are left behind.
+  for (auto& e : fs::directory_iterator(a)) CHECK(e.path().extension() == ".json");
+}
+
+TEST_CASE(
+    "a run that goes numerically wrong stops with a diagnostic and keeps the last good state") {
+  json j = bar();
+  j["integrator"] = json::parse(R"({"type": "symplectic-euler", "dt": 0.01})");
+  j["duration"] = 1.0;
+  const std::string f = write("unstable.json", j.dump());
+  const fs::path out = temp_dir() / "unstable";
+  const Result r = run_cli("run " + f + " --out " + out.string());
+  CHECK(r.status == 3);
+  CHECK(r.err.rfind("actspline: numerical failure: step ", 0) == 0);
+  CHECK(r.err.find("stage integrate ") != std::string::npos);
+  CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
+  const json rep = json::parse(slurp(out / "report.json"));
+  CHECK(rep["status"] == "failed");
+  const json st = json::parse(slurp(out / "state.json"));
+  for (auto& p : st["positions"])
+    for (auto& x : p) CHECK(std::isfinite(x.get<double>()));
+}
+
+TEST_CASE("every lesson scene is valid") {
+  for (auto& e : fs::recursive_directory_iterator(fs::path(ACTSPLINE_SOURCE_DIR) / "lessons")) {
+    if (e.path().extension() != ".json") continue;
+    CAPTURE(e.path().string());
+    CHECK(error_of(read_json(e.path().string()), e.path().string()) == "");
+  }
+}
