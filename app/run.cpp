@@ -96,6 +96,7 @@ template <int D> json metrics(const Simulation<D>& sim) {
   m["elastic_energy"] = sim.elastic_energy();
   m["spline_energy"] = sim.spline_energy();
   m["max_displacement"] = sim.max_displacement();
+  m["inverted_elements"] = sim.inverted_elements();
   json lengths = json::array();
   for (int s = 0; s < int(sim.splines().size()); ++s) {
     const auto& sp = sim.splines()[s];

@@ -365,6 +365,9 @@ template <int D> Scene<D> build_scene(const json& j, const std::string& file) {
   sc.spec.newton_tolerance = in["newton_tolerance"];
   sc.spec.static_iterations = in["static_iterations"];
   sc.spec.implicit_splines = in["implicit_splines"];
+  sc.spec.spline_jacobian = in["spline_jacobian"] == "local"
+                                ? SimulationSpec<D>::SplineJacobian::Local
+                                : SimulationSpec<D>::SplineJacobian::Exact;
   sc.duration = j["duration"];
   sc.steps = std::max(0L, std::lround(sc.duration / sc.spec.dt));
   sc.outputs.state = j["outputs"]["state"];

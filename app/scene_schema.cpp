@@ -203,7 +203,11 @@ Schema make_integrator() {
        num("newton_tolerance", 1e-8, "", 0, 1, "relative residual that ends Newton early", true),
        integer("static_iterations", 50, 1, 1000, "static: Newton steps at most"),
        boolean("implicit_splines", true,
-               "implicit Euler: spline springs in the system matrix (W^T H B)")});
+               "implicit Euler: spline springs in the system matrix (W^T H B)"),
+       choice("spline_jacobian", "local", {"exact", "local"},
+              "implicit Euler: spline springs in the matrix as the exact W^T H B, or as E^T H E on "
+              "the containing elements (as sparse as the mesh; approximate Jacobian, exact "
+              "forces); static solves always use the exact one")});
 }
 
 Schema make_outputs() {

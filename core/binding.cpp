@@ -141,6 +141,7 @@ Binding<D> bind(const Mesh<D>& mesh, const SpatialGrid<D>& grid,
   if (opt.scheme == Transfer::Barycentric) {
     b.B = bary;
     b.W = bary;
+    b.E = bary;
     b.same_operator = true;
     return b;
   }
@@ -179,6 +180,7 @@ Binding<D> bind(const Mesh<D>& mesh, const SpatialGrid<D>& grid,
   b.W = W;
   b.same_operator = opt.scheme == Transfer::Consistent;
   b.B = b.same_operator ? W : bary;
+  b.E = std::move(bary);
   return b;
 }
 

@@ -62,6 +62,7 @@ template <int D> struct Binding {
   Eigen::VectorXd l0;                  ///< n rest segment lengths [m]
   std::vector<PointBinding<D>> points; ///< n+1 entries
   RowOperator<D> B;                    ///< positions and velocities: p = B x
+  RowOperator<D> E;                    ///< the containing elements' barycentric operator
   RowOperator<D> W;                    ///< forces: F_act = W^T f
   bool same_operator = true;           ///< B and W are the same operator
   int fallbacks() const;

@@ -171,12 +171,22 @@ void Simulation<D>::total_force(const Points& x, const Points& v, double t, Poin
   }
 }
 
+template <int D>
+std::pair<const RowOperator<D>&, const RowOperator<D>&>
+Simulation<D>::jacobian_operators(const SplineState& s) const {
+  // Static solves keep the exact Jacobian: Newton's quadratic convergence is what they are for.
+  if (spec_.integrator == Integrator::ImplicitEuler &&
+      spec_.spline_jacobian == SimulationSpec<D>::SplineJacobian::Local)
+    return {s.binding.E, s.binding.E};
+  return {s.binding.W, s.binding.B};
+}
+
 template <int D> void Simulation<D>::build_spline_slots() {
   // The spline springs couple every vertex that receives a segment's force (rows i, i+1 of W)
   // with every vertex that moves its end points (rows i, i+1 of B).
   std::vector<std::pair<int, int>> couplings;
   for (const auto& s : splines_) {
-    const auto &B = s.binding.B, &W = s.binding.W;
+    const auto& [W, B] = jacobian_operators(s);
     for (int i = 0; i + 1 < B.rows(); ++i)
       for (int r = i; r <= i + 1; ++r)
         for (int a = W.offset[r]; a < W.offset[r + 1]; ++a)
@@ -188,7 +198,7 @@ template <int D> void Simulation<D>::build_spline_slots() {
   spline_slots_.clear();
   for (const auto& s : splines_) {
     SplineSlots sl;
-    const auto &B = s.binding.B, &W = s.binding.W;
+    const auto& [W, B] = jacobian_operators(s);
     for (int i = 0; i + 1 < B.rows(); ++i) {
       for (int r = i; r <= i + 1; ++r)
         for (int a = W.offset[r]; a < W.offset[r + 1]; ++a)
@@ -208,6 +218,28 @@ template <int D> void Simulation<D>::build_spline_slots() {
 }
 
 template <int D>
+void Simulation<D>::add_spline_stiffness_product(const Points& x, const Points& v, double scale,
+                                                 Points& F) const {
+  // F -= scale L^T H R v, with (L, R) the operators of the matrix's spline term.
+  Points p, pv, q;
+  for (const auto& s : splines_) {
+    const auto& [L, R] = jacobian_operators(s);
+    s.binding.B.apply(x, p);
+    R.apply(v, pv);
+    q.setZero(D, p.cols());
+    for (int i = 0; i + 1 < int(p.cols()); ++i) {
+      const Vec g =
+          segment_hessian<D>(p.col(i + 1) - p.col(i), s.coef.l0[i], s.coef.k[i], s.alpha[i]) *
+          (pv.col(i + 1) - pv.col(i));
+      q.col(i + 1) += g;
+      q.col(i) -= g;
+    }
+    q *= -scale;
+    L.add_transpose(q, F);
+  }
+}
+
+template <int D>
 void Simulation<D>::assemble(const Points& x, double mass_scale, double elastic_scale,
                              double spline_k, double spline_c, bool with_splines) {
   if (!A_) build_spline_slots();
@@ -222,7 +254,7 @@ void Simulation<D>::assemble(const Points& x, double mass_scale, double elastic_
     for (size_t si = 0; si < splines_.size(); ++si) {
       const auto& s = splines_[si];
       const auto& sl = spline_slots_[si];
-      s.binding.B.apply(x, p);
+      s.binding.B.apply(x, p); // the segment geometry is always that of the true spline
       for (int i = 0; i + 1 < int(p.cols()); ++i) {
         const Vec d = p.col(i + 1) - p.col(i);
         typename S::Mat H = spline_k * segment_hessian<D>(d, s.coef.l0[i], s.coef.k[i], s.alpha[i]);
@@ -309,7 +341,8 @@ template <int D> void Simulation<D>::step_implicit() {
   Points F, rhs, dv;
   total_force(x_, v_, t1, F);
   rhs = F;
-  elastic_.add_stiffness_product(x_, v_, h, rhs); // f - h K v
+  elastic_.add_stiffness_product(x_, v_, h, rhs); // f - h K v, K the same stiffness as in A:
+  if (with_splines) add_spline_stiffness_product(x_, v_, h, rhs); // elastic + spline springs
   update_matrix(x_);
   flatten_solve(h * rhs, dv);
   Points v1 = v_ + dv;
@@ -373,7 +406,7 @@ template <int D> void Simulation<D>::step_static() {
   v_.setZero();
 }
 
-template <int D> void Simulation<D>::check(const char* stage) const {
+template <int D> void Simulation<D>::check(const char* stage, const Points& x_good) const {
   // A diverging explicit step can grow for a long time before it overflows: a vertex farther
   // than 100 body sizes from its rest position counts as diverged too.
   const double size = (mesh_->upper() - mesh_->lower()).norm();
@@ -383,8 +416,9 @@ template <int D> void Simulation<D>::check(const char* stage) const {
   os << "step " << steps_ + 1 << " (t = " << t_ + spec_.dt << " s): stage " << stage
      << (finite ? " moved a vertex more than 100 body sizes (diverging)"
                 : " produced a non-finite state");
-  // Name the worst element and segment of the last good state, where to look first.
-  const auto [e, det] = elastic_.worst_element(x_.allFinite() ? x_ : mesh_->rest());
+  // Name the worst element (of the diverged state if it is finite, else of the last good one)
+  // and the most strained segment: where to look first.
+  const auto [e, det] = elastic_.worst_element(finite ? x_ : x_good);
   os << "; smallest det F " << det << " in element " << e;
   double worst = 0;
   std::string where;
@@ -414,7 +448,7 @@ template <int D> void Simulation<D>::step() {
       break;
     }
     ACTSPLINE_STAGE(kGuard);
-    check("integrate");
+    check("integrate", x_good);
   } catch (const NumericalError&) {
     x_ = x_good;
     v_ = v_good;
@@ -468,6 +502,12 @@ template <int D> Eigen::VectorXd Simulation<D>::angular_momentum() const {
 
 template <int D> double Simulation<D>::max_displacement() const {
   return (x_ - mesh_->rest()).colwise().norm().maxCoeff();
+}
+
+template <int D> int Simulation<D>::inverted_elements() const {
+  int n = 0;
+  for (int e = 0; e < mesh_->n_elements(); ++e) n += elastic_.det_F(e, x_) <= 0;
+  return n;
 }
 
 template <int D> double Simulation<D>::spline_length(int s) const {

@@ -57,6 +57,13 @@ template <int D> struct SimulationSpec {
   /// Implicit Euler: include the spline springs in the system matrix through W^T H B (stable for
   /// stiff splines; the matrix then changes every step). Static solves always include them.
   bool implicit_splines = true;
+  /// Which operators carry the spline springs into the matrix: `Exact` is W^T H B (the true
+  /// Jacobian; it couples every pair of neighbourhood vertices, so wide neighbourhoods make the
+  /// factorisation expensive); `Local` is E^T H E with E the containing elements' barycentric
+  /// operator: symmetric and as sparse as the mesh, it approximates only the Jacobian (the forces
+  /// stay exact), so Newton converges linearly instead of quadratically where W != E.
+  /// Applies to implicit Euler; static solves always use the exact Jacobian.
+  enum class SplineJacobian { Exact, Local } spline_jacobian = SplineJacobian::Local;
 };
 
 /// Names of the timed stages, in the order they run.
@@ -64,7 +71,9 @@ enum Stage { kActivation, kSplineForces, kTransfer, kIntegrate, kGuard, kStageCo
 inline constexpr std::array<const char*, kStageCount> kStageNames = {
     "activation", "spline_forces", "transfer", "integrate", "guard"};
 
-/// A run that went numerically wrong: NaN/Inf or an inverted element after a step.
+/// A run that went numerically wrong: a non-finite state, or one that diverges (a vertex more
+/// than 100 body sizes from rest). Inverted elements alone are not an error (the co-rotational
+/// model recovers from inversion); metrics report how many there are.
 struct NumericalError : Error {
   using Error::Error;
 };
@@ -115,6 +124,8 @@ public:
   /// z-component in 2D (size 1), vector in 3D (size 3), about the origin.
   Eigen::VectorXd angular_momentum() const;
   double max_displacement() const;
+  /// Elements with det F <= 0 in the current state.
+  int inverted_elements() const;
   double spline_length(int s) const;
 
   // --- Cost accounting ---
@@ -136,11 +147,17 @@ private:
   void assemble(const Points& x, double mass_scale, double elastic_scale, double spline_k,
                 double spline_c, bool with_splines);
   void build_spline_slots();
+  /// F -= scale (spline stiffness of the matrix) v, consistent with assemble().
+  void add_spline_stiffness_product(const Points& x, const Points& v, double scale,
+                                    Points& F) const;
+  /// (left, right) operators of the spline Jacobian left^T H right, per spline_jacobian.
+  std::pair<const RowOperator<D>&, const RowOperator<D>&>
+  jacobian_operators(const SplineState& s) const;
   void factorize();
   void step_symplectic();
   void step_implicit();
   void step_static();
-  void check(const char* stage) const;
+  void check(const char* stage, const Points& x_good) const;
   void flatten_solve(const Points& rhs, Points& out);
 
   std::shared_ptr<const Mesh<D>> mesh_;

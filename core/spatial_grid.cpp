@@ -1,5 +1,6 @@
 #include "core/spatial_grid.hpp"
 
+#include <Eigen/Cholesky>
 #include <Eigen/LU>
 
 #include <algorithm>
@@ -104,6 +105,41 @@ template <int D> int SpatialGrid<D>::locate(const Vec& p, Bary& bary, double tol
   return best;
 }
 
+namespace {
+
+// Barycentric coordinates of the point of simplex Xe (D x (D+1)) closest to p: the best of the
+// orthogonal projections onto every face (each vertex subset's affine hull) that lands inside
+// its face. Exact, and cheap enough for snapping (at most 15 subsets in 3D).
+template <int D>
+typename Simplex<D>::Bary closest_in_simplex(const Eigen::Matrix<double, D, D + 1>& Xe,
+                                             const typename Simplex<D>::Vec& p) {
+  using Bary = typename Simplex<D>::Bary;
+  Bary best = Bary::Zero();
+  double best_d = std::numeric_limits<double>::infinity();
+  for (int mask = 1; mask < (1 << (D + 1)); ++mask) {
+    int idx[D + 1], m = 0;
+    for (int k = 0; k <= D; ++k)
+      if (mask & (1 << k)) idx[m++] = k;
+    // Minimise |x_0 + sum_a t_a (x_a - x_0) - p| over the face's affine hull.
+    Eigen::Matrix<double, D, Eigen::Dynamic> A(D, m - 1);
+    for (int a = 1; a < m; ++a) A.col(a - 1) = Xe.col(idx[a]) - Xe.col(idx[0]);
+    Eigen::VectorXd t = Eigen::VectorXd::Zero(m - 1);
+    if (m > 1) t = (A.transpose() * A).ldlt().solve(A.transpose() * (p - Xe.col(idx[0])));
+    const double t0 = 1.0 - t.sum();
+    if (t0 < -1e-12 || (m > 1 && t.minCoeff() < -1e-12)) continue;
+    Bary b = Bary::Zero();
+    b[idx[0]] = t0;
+    for (int a = 1; a < m; ++a) b[idx[a]] = t[a - 1];
+    b = b.cwiseMax(0.0);
+    b /= b.sum();
+    const double d = (Xe * b - p).squaredNorm();
+    if (d < best_d) best_d = d, best = b;
+  }
+  return best;
+}
+
+} // namespace
+
 template <int D> int SpatialGrid<D>::nearest(const Vec& p, Bary& bary) const {
   // Search growing shells of cells until a candidate is found and the shell is farther than it.
   const auto& X = mesh_->rest();
@@ -115,12 +151,10 @@ template <int D> int SpatialGrid<D>::nearest(const Vec& p, Bary& bary) const {
     for_cells(lo, hi, [&](int c) {
       for (int i = elem_offset_[c]; i < elem_offset_[c + 1]; ++i) {
         const int e = elem_index_[i];
-        // A point of the simplex near p: clamped, renormalised barycentric coordinates. Not the
-        // exact closest point, but inside the element and exact for p inside it.
-        Bary b = barycentric(e, p).cwiseMax(0.0);
-        b /= b.sum();
-        Vec q = Vec::Zero();
-        for (int k = 0; k <= D; ++k) q += b[k] * X.col(T(k, e));
+        Eigen::Matrix<double, D, D + 1> Xe;
+        for (int k = 0; k <= D; ++k) Xe.col(k) = X.col(T(k, e));
+        const Bary b = closest_in_simplex<D>(Xe, p);
+        const Vec q = Xe * b;
         const double d = (q - p).norm();
         if (d < best_d) best_d = d, best = e, bary = b;
       }
