@@ -642,13 +642,13 @@ void write_msh(const std::string& path, const Points<D>& X, const Elements<D>& T
     for (int k = 0; k <= D; ++k) n[static_cast<size_t>(k)] = T(k, e);
     if (e == flip) std::swap(n[1], n[2]);
     std::string s;
-    for (int v : n) s += " " + std::to_string(tag(v));
+    for (int v : n) s.append(" ").append(std::to_string(tag(v))); // (+ trips GCC 12 -Wrestrict)
     return s;
   };
   const int type = D == 2 ? 2 : 4, low_type = D == 2 ? 1 : 2;
   // The lower-dimensional element: the first D vertices of element 0 (a boundary-like facet).
   std::string low;
-  for (int k = 0; k < D; ++k) low += " " + std::to_string(tag(T(k, 0)));
+  for (int k = 0; k < D; ++k) low.append(" ").append(std::to_string(tag(T(k, 0))));
   if (!v41) {
     f << "$MeshFormat\n2.2 0 8\n$EndMeshFormat\n";
     f << "$PhysicalNames\n1\n" << D << " 1 \"body\"\n$EndPhysicalNames\n";
