@@ -37,11 +37,18 @@ file(GLOB ACTSPLINE_SRC3D_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src3d/*.
 add_library(actspline_src3d STATIC ${ACTSPLINE_SRC3D_SOURCES})
 target_link_libraries(actspline_src3d PUBLIC actspline_core)
 
+# render: Cairo figures of the pipeline stages, drawn from read-only snapshots of a Simulation.
+# Core never includes Cairo; render never changes the simulation.
+file(GLOB ACTSPLINE_RENDER_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/render/*.cpp)
+add_library(actspline_render STATIC ${ACTSPLINE_RENDER_SOURCES})
+target_link_libraries(actspline_render PUBLIC actspline_core PkgConfig::CAIRO)
+
 # app: JSON scenes and the `actspline` command (the only place nlohmann-json is included).
 file(GLOB ACTSPLINE_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/app/*.cpp)
 list(REMOVE_ITEM ACTSPLINE_APP_SOURCES ${CMAKE_SOURCE_DIR}/app/main.cpp)
 add_library(actspline_app STATIC ${ACTSPLINE_APP_SOURCES})
-target_link_libraries(actspline_app PUBLIC actspline_src2d actspline_src3d nlohmann_json::nlohmann_json)
+target_link_libraries(actspline_app PUBLIC actspline_src2d actspline_src3d actspline_render
+                                           nlohmann_json::nlohmann_json)
 add_executable(actspline ${CMAKE_SOURCE_DIR}/app/main.cpp)
 target_link_libraries(actspline PRIVATE actspline_app)
 

@@ -1,7 +1,10 @@
 // actspline: run activation-spline scenes from the command line.
 //
 //   actspline run SCENE.json [--out DIR] [--steps N] [--set /json/pointer=value ...]
+//   actspline figure SCENE.json --stage a|b|c|d|all [--time T] [--format png|svg|pdf]
+//                   [--size WxH] [--out DIR] [--set /json/pointer=value ...]
 //   actspline params            every scene parameter with default, unit and range (Markdown)
+#include "app/figure.hpp"
 #include "app/run.hpp"
 #include "app/scene_io.hpp"
 #include "app/scene_schema.hpp"
@@ -18,11 +21,17 @@ namespace {
 
 constexpr const char* kUsage =
     "usage: actspline run SCENE.json [--out DIR] [--steps N] [--set /json/pointer=value ...]\n"
+    "       actspline figure SCENE.json [--stage a|b|c|d|all] [--time T] [--format png|svg|pdf]\n"
+    "                        [--size WxH] [--out DIR] [--set /json/pointer=value ...]\n"
     "       actspline params\n"
     "\n"
     "run     runs a scene and writes DIR/report.json and DIR/state.json (DIR defaults to\n"
     "        out/<scene name>); --set overrides one scene value before validation, e.g.\n"
     "        --set /splines/0/activation/alpha=0.8; --steps replaces duration / dt.\n"
+    "figure  runs a 2D scene up to time T (default: its duration) and draws the stages of\n"
+    "        Figure 2: a binding, b spline forces, c transfer, d update, all (four panels,\n"
+    "        the default); PNG by default, --size 1600x0 sets the width (0: height from\n"
+    "        the body's shape); writes DIR/<scene>-<stage>.<ext> (DIR defaults to out/<scene>).\n"
     "params  prints every scene parameter with its default, unit and allowed range.\n"
     "\n"
     "exit status: 0 ok, 1 I/O error, 2 bad input, 3 the run went numerically wrong\n";
@@ -87,6 +96,66 @@ int run_command(int argc, char** argv) {
   return 0;
 }
 
+int figure_command(int argc, char** argv) {
+  using namespace actspline;
+  using namespace actspline::app;
+  std::string scene_file;
+  FigureRequest req;
+  std::vector<std::string> sets;
+  for (int i = 2; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto value = [&](const char* what) {
+      if (i + 1 >= argc) throw Usage(cat(a, " needs ", what));
+      return std::string(argv[++i]);
+    };
+    try {
+      if (a == "--out")
+        req.out_dir = value("a directory");
+      else if (a == "--stage")
+        req.stage = render::parse_stage(value("a, b, c, d or all"));
+      else if (a == "--format")
+        req.options.format = render::parse_format(value("png, svg or pdf"));
+      else if (a == "--time") {
+        const std::string v = value("a time in seconds");
+        char* end = nullptr;
+        const double t = std::strtod(v.c_str(), &end);
+        if (v.empty() || *end != '\0' || !(t >= 0))
+          throw Usage(cat("--time must be a number of seconds >= 0 (got ", v, ")"));
+        req.time = t;
+      } else if (a == "--size") {
+        const std::string v = value("WxH");
+        int w = 0, h = 0;
+        char tail = 0;
+        if (std::sscanf(v.c_str(), "%dx%d%c", &w, &h, &tail) != 2 || w < 64 || w > 20000 || h < 0 ||
+            h > 20000 || (h > 0 && h < 64))
+          throw Usage(cat("--size must be WxH with 64 <= W <= 20000 and H = 0 (automatic) or ",
+                          "64 <= H <= 20000 (got ", v, ")"));
+        req.options.width = w, req.options.height = h;
+      } else if (a == "--set")
+        sets.push_back(value("/json/pointer=value"));
+      else if (!a.empty() && a[0] == '-')
+        throw Usage(cat("unknown option ", a));
+      else if (scene_file.empty())
+        scene_file = a;
+      else
+        throw Usage(cat("only one scene file, got ", scene_file, " and ", a));
+    } catch (const std::invalid_argument& e) {
+      throw Usage(e.what());
+    }
+  }
+  if (scene_file.empty()) throw Usage("figure needs a scene file");
+  json j = read_json(scene_file);
+  apply_overrides(j, sets, scene_file);
+  const int dim = resolve(j, scene_file);
+  if (dim != 2)
+    throw SceneError(scene_file, "/dimension", "figures are drawn for 2D scenes only (got 3)");
+  if (req.out_dir.empty())
+    req.out_dir = cat("out/", std::filesystem::path(scene_file).stem().string());
+  for (const auto& path : figure(j, build_scene<2>(j, scene_file), scene_file, req))
+    std::printf("wrote %s\n", path.c_str());
+  return 0;
+}
+
 } // namespace
 
 int main(int argc, char** argv) {
@@ -94,6 +163,7 @@ int main(int argc, char** argv) {
     if (argc < 2) throw Usage("no command given");
     const std::string cmd = argv[1];
     if (cmd == "run") return run_command(argc, argv);
+    if (cmd == "figure") return figure_command(argc, argv);
     if (cmd == "params") {
       std::cout << actspline::app::document(actspline::app::scene_schema());
       return 0;

@@ -259,6 +259,42 @@ Activation make_activation(const json& a, const std::string& file, const std::st
   return act;
 }
 
+// The control points of spline entry `s`: given, or placed in the body frame of a generated mesh.
+template <int D>
+std::vector<Vec<D>> spline_controls(const json& s, const Frame<D>& frame, const std::string& file,
+                                    const std::string& ptr) {
+  std::vector<Vec<D>> cps;
+  if (s.contains("control_points") == s.contains("body"))
+    throw SceneError(file, ptr, "give exactly one of control_points or body");
+  if (s.contains("control_points")) {
+    for (size_t k = 0; k < s["control_points"].size(); ++k) {
+      const json& c = s["control_points"][k];
+      if (int(c.size()) != D)
+        throw SceneError(file, ptr + "/control_points/" + std::to_string(k),
+                         "must have " + std::to_string(D) + " coordinates (got " + c.dump() + ")");
+      cps.push_back(vec<D>(c));
+    }
+  } else {
+    if (!frame.point)
+      throw SceneError(file, ptr + "/body",
+                       "needs a generated mesh (rectangle, capsule, snake, box or cylinder); give "
+                       "control_points for inline and file meshes");
+    const json& b = s["body"];
+    Eigen::Vector2d w = Eigen::Vector2d::Zero();
+    const Eigen::VectorXd off = numbers(b["offset"]);
+    if (off.size() != D - 1)
+      throw SceneError(file, ptr + "/body/offset",
+                       D == 2 ? "must be one number in [-1, 1] in 2D"
+                              : "must be [w1, w2], two numbers in [-1, 1], in 3D");
+    w.head(D - 1) = off;
+    const double u0 = b["from"], u1 = b["to"];
+    if (!(u1 > u0)) throw SceneError(file, ptr + "/body/to", "must be > from");
+    const int K = b["count"];
+    for (int k = 0; k < K; ++k) cps.push_back(frame.point(u0 + (u1 - u0) * k / (K - 1), w));
+  }
+  return cps;
+}
+
 } // namespace
 
 template <int D> Scene<D> build_scene(const json& j, const std::string& file) {
@@ -294,37 +330,7 @@ template <int D> Scene<D> build_scene(const json& j, const std::string& file) {
     const std::string ptr = "/splines/" + std::to_string(i);
     SplineSpec<D> ss;
     ss.name = s.contains("name") ? s["name"].get<std::string>() : "spline " + std::to_string(i);
-    std::vector<Vec<D>> cps;
-    if (s.contains("control_points") == s.contains("body"))
-      throw SceneError(file, ptr, "give exactly one of control_points or body");
-    if (s.contains("control_points")) {
-      for (size_t k = 0; k < s["control_points"].size(); ++k) {
-        const json& c = s["control_points"][k];
-        if (int(c.size()) != D)
-          throw SceneError(file, ptr + "/control_points/" + std::to_string(k),
-                           "must have " + std::to_string(D) + " coordinates (got " + c.dump() +
-                               ")");
-        cps.push_back(vec<D>(c));
-      }
-    } else {
-      if (!frame.point)
-        throw SceneError(
-            file, ptr + "/body",
-            "needs a generated mesh (rectangle, capsule, snake, box or cylinder); give "
-            "control_points for inline and file meshes");
-      const json& b = s["body"];
-      Eigen::Vector2d w = Eigen::Vector2d::Zero();
-      const Eigen::VectorXd off = numbers(b["offset"]);
-      if (off.size() != D - 1)
-        throw SceneError(file, ptr + "/body/offset",
-                         D == 2 ? "must be one number in [-1, 1] in 2D"
-                                : "must be [w1, w2], two numbers in [-1, 1], in 3D");
-      w.head(D - 1) = off;
-      const double u0 = b["from"], u1 = b["to"];
-      if (!(u1 > u0)) throw SceneError(file, ptr + "/body/to", "must be > from");
-      const int K = b["count"];
-      for (int k = 0; k < K; ++k) cps.push_back(frame.point(u0 + (u1 - u0) * k / (K - 1), w));
-    }
+    const std::vector<Vec<D>> cps = spline_controls<D>(s, frame, file, ptr);
     const std::string basis = s["basis"];
     try {
       const Spline<D> curve(cps, basis == "linear"    ? Basis::Linear
@@ -375,6 +381,18 @@ template <int D> Scene<D> build_scene(const json& j, const std::string& file) {
   return sc;
 }
 
+template <int D>
+std::vector<std::vector<typename Simplex<D>::Vec>> control_points(const json& j,
+                                                                  const std::string& file) {
+  Frame<D> frame;
+  make_mesh<D>(j["mesh"], file, frame);
+  std::vector<std::vector<Vec<D>>> out;
+  for (size_t i = 0; i < j["splines"].size(); ++i)
+    out.push_back(
+        spline_controls<D>(j["splines"][i], frame, file, "/splines/" + std::to_string(i)));
+  return out;
+}
+
 template <int D> Simulation<D> make_simulation(const Scene<D>& scene, const std::string& file) {
   try {
     return Simulation<D>(scene.mesh, scene.spec);
@@ -389,5 +407,9 @@ template Scene<2> build_scene<2>(const json&, const std::string&);
 template Scene<3> build_scene<3>(const json&, const std::string&);
 template Simulation<2> make_simulation<2>(const Scene<2>&, const std::string&);
 template Simulation<3> make_simulation<3>(const Scene<3>&, const std::string&);
+template std::vector<std::vector<Simplex<2>::Vec>> control_points<2>(const json&,
+                                                                     const std::string&);
+template std::vector<std::vector<Simplex<3>::Vec>> control_points<3>(const json&,
+                                                                     const std::string&);
 
 } // namespace actspline::app

@@ -25,4 +25,11 @@ template <int D> Scene<D> build_scene(const json& scene, const std::string& file
 /// Builds the Simulation of a scene (binding happens here), mapping core errors to SceneError.
 template <int D> Simulation<D> make_simulation(const Scene<D>& scene, const std::string& file);
 
+/// The control points of every spline of a resolved scene (what eq. 1 interpolates), as given or
+/// placed in a generated body's frame; the figures draw them as the control polygon. (The core
+/// keeps only the sampled spline points.)
+template <int D>
+std::vector<std::vector<typename Simplex<D>::Vec>> control_points(const json& scene,
+                                                                  const std::string& file);
+
 } // namespace actspline::app

@@ -1,0 +1,154 @@
+#include "render/canvas.hpp"
+
+#include <cairo-pdf.h>
+#include <cairo-svg.h>
+#include <cairo.h>
+
+#include <cmath>
+#include <stdexcept>
+
+namespace actspline::render {
+
+Canvas::Canvas(Format format, int width, int height, std::string path)
+    : format_(format), path_(std::move(path)) {
+  switch (format) {
+  case Format::Png:
+    surface_ = cairo_image_surface_create(CAIRO_FORMAT_ARGB32, width, height);
+    break;
+  case Format::Svg:
+    surface_ = cairo_svg_surface_create(path_.c_str(), width, height);
+    break;
+  case Format::Pdf:
+    surface_ = cairo_pdf_surface_create(path_.c_str(), width, height);
+    // Same scene, same file: an empty creation date leaves it out of the document information.
+    cairo_pdf_surface_set_metadata(surface_, CAIRO_PDF_METADATA_CREATOR, "actspline");
+    cairo_pdf_surface_set_metadata(surface_, CAIRO_PDF_METADATA_CREATE_DATE, "");
+    break;
+  }
+  if (cairo_surface_status(surface_) != CAIRO_STATUS_SUCCESS) {
+    const std::string why = cairo_status_to_string(cairo_surface_status(surface_));
+    cairo_surface_destroy(surface_);
+    throw std::runtime_error(path_ + ": cannot create the figure (" + why + ")");
+  }
+  cr_ = cairo_create(surface_);
+  cairo_set_line_join(cr_, CAIRO_LINE_JOIN_ROUND);
+  cairo_set_line_cap(cr_, CAIRO_LINE_CAP_ROUND);
+}
+
+Canvas::~Canvas() {
+  if (cr_) cairo_destroy(cr_);
+  if (surface_) cairo_surface_destroy(surface_);
+}
+
+void Canvas::move_to(double x, double y) {
+  cairo_move_to(cr_, x, y);
+}
+void Canvas::line_to(double x, double y) {
+  cairo_line_to(cr_, x, y);
+}
+void Canvas::close() {
+  cairo_close_path(cr_);
+}
+void Canvas::circle(double x, double y, double r) {
+  cairo_new_sub_path(cr_);
+  cairo_arc(cr_, x, y, r, 0, 2 * M_PI);
+  cairo_close_path(cr_);
+}
+void Canvas::rect(double x, double y, double w, double h) {
+  cairo_rectangle(cr_, x, y, w, h);
+}
+
+void Canvas::arrow(double x, double y, double ux, double uy, double length, double hw, double head,
+                   double head_hw) {
+  const double nx = -uy, ny = ux; // left normal
+  const double bx = x + ux * (length - head), by = y + uy * (length - head);
+  cairo_move_to(cr_, x + nx * hw, y + ny * hw);
+  cairo_line_to(cr_, bx + nx * hw, by + ny * hw);
+  cairo_line_to(cr_, bx + nx * head_hw, by + ny * head_hw);
+  cairo_line_to(cr_, x + ux * length, y + uy * length);
+  cairo_line_to(cr_, bx - nx * head_hw, by - ny * head_hw);
+  cairo_line_to(cr_, bx - nx * hw, by - ny * hw);
+  cairo_line_to(cr_, x - nx * hw, y - ny * hw);
+  cairo_close_path(cr_);
+}
+
+void Canvas::fill(Rgb c, double alpha, bool preserve) {
+  cairo_set_source_rgba(cr_, c.r, c.g, c.b, alpha);
+  preserve ? cairo_fill_preserve(cr_) : cairo_fill(cr_);
+}
+
+void Canvas::stroke(Rgb c, double alpha, double width, bool preserve, double dash) {
+  cairo_set_source_rgba(cr_, c.r, c.g, c.b, alpha);
+  cairo_set_line_width(cr_, width);
+  if (dash > 0) {
+    const double d[] = {dash, dash};
+    cairo_set_dash(cr_, d, 2, 0);
+  }
+  preserve ? cairo_stroke_preserve(cr_) : cairo_stroke(cr_);
+  if (dash > 0) cairo_set_dash(cr_, nullptr, 0, 0);
+}
+
+void Canvas::text(double x, double y, const std::string& s, double size, double align, bool bold) {
+  cairo_select_font_face(cr_, kFont, CAIRO_FONT_SLANT_NORMAL,
+                         bold ? CAIRO_FONT_WEIGHT_BOLD : CAIRO_FONT_WEIGHT_NORMAL);
+  cairo_set_font_size(cr_, size);
+  cairo_text_extents_t ext;
+  cairo_text_extents(cr_, s.c_str(), &ext);
+  cairo_set_source_rgb(cr_, 0.1, 0.1, 0.1);
+  cairo_move_to(cr_, x - align * ext.x_advance, y);
+  cairo_show_text(cr_, s.c_str());
+  cairo_new_path(cr_);
+}
+
+double Canvas::text_width(const std::string& s, double size, bool bold) {
+  cairo_select_font_face(cr_, kFont, CAIRO_FONT_SLANT_NORMAL,
+                         bold ? CAIRO_FONT_WEIGHT_BOLD : CAIRO_FONT_WEIGHT_NORMAL);
+  cairo_set_font_size(cr_, size);
+  cairo_text_extents_t ext;
+  cairo_text_extents(cr_, s.c_str(), &ext);
+  return ext.x_advance;
+}
+
+void Canvas::gradient_rect(double x, double y, double w, double h,
+                           const std::vector<std::pair<double, Rgb>>& stops) {
+  cairo_pattern_t* g = cairo_pattern_create_linear(x, 0, x + w, 0);
+  for (const auto& [t, c] : stops) cairo_pattern_add_color_stop_rgb(g, t, c.r, c.g, c.b);
+  cairo_rectangle(cr_, x, y, w, h);
+  cairo_set_source(cr_, g);
+  cairo_fill_preserve(cr_);
+  cairo_pattern_destroy(g);
+  cairo_set_source_rgb(cr_, 0.3, 0.3, 0.3);
+  cairo_set_line_width(cr_, 0.8);
+  cairo_stroke(cr_);
+}
+
+void Canvas::save_clip(double x, double y, double w, double h) {
+  cairo_save(cr_);
+  cairo_rectangle(cr_, x, y, w, h);
+  cairo_clip(cr_);
+}
+
+void Canvas::restore() {
+  cairo_restore(cr_);
+}
+
+void Canvas::finish() {
+  if (finished_) return;
+  finished_ = true;
+  cairo_destroy(cr_);
+  cr_ = nullptr;
+  cairo_status_t st = CAIRO_STATUS_SUCCESS;
+  if (format_ == Format::Png) {
+    st = cairo_surface_write_to_png(surface_, path_.c_str());
+  } else {
+    cairo_surface_finish(surface_);
+    st = cairo_surface_status(surface_);
+  }
+  cairo_surface_destroy(surface_);
+  surface_ = nullptr;
+  if (st != CAIRO_STATUS_SUCCESS)
+    throw std::runtime_error(path_ + ": cannot write the figure (" + cairo_status_to_string(st) +
+                             ")");
+}
+
+} // namespace actspline::render

@@ -1,0 +1,639 @@
+#include "render/stages.hpp"
+
+#include "render/canvas.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <stdexcept>
+
+namespace actspline::render {
+
+Stage parse_stage(const std::string& s) {
+  if (s == "a" || s == "binding") return Stage::Binding;
+  if (s == "b" || s == "forces") return Stage::Forces;
+  if (s == "c" || s == "transfer") return Stage::Transfer;
+  if (s == "d" || s == "update") return Stage::Update;
+  if (s == "all") return Stage::All;
+  throw std::invalid_argument("--stage must be a, b, c, d or all (got " + s + ")");
+}
+
+Format parse_format(const std::string& s) {
+  if (s == "png") return Format::Png;
+  if (s == "svg") return Format::Svg;
+  if (s == "pdf") return Format::Pdf;
+  throw std::invalid_argument("--format must be png, svg or pdf (got " + s + ")");
+}
+
+const char* stage_letter(Stage s) {
+  switch (s) {
+  case Stage::Binding:
+    return "a";
+  case Stage::Forces:
+    return "b";
+  case Stage::Transfer:
+    return "c";
+  case Stage::Update:
+    return "d";
+  case Stage::All:
+    return "all";
+  }
+  return "";
+}
+
+const char* stage_title(Stage s) {
+  switch (s) {
+  case Stage::Binding:
+    return "binding";
+  case Stage::Forces:
+    return "spline forces";
+  case Stage::Transfer:
+    return "transfer to the mesh";
+  case Stage::Update:
+    return "update: deformed body";
+  case Stage::All:
+    return "the four stages";
+  }
+  return "";
+}
+
+const char* extension(Format f) {
+  switch (f) {
+  case Format::Png:
+    return ".png";
+  case Format::Svg:
+    return ".svg";
+  case Format::Pdf:
+    return ".pdf";
+  }
+  return "";
+}
+
+double ArrowScale::length(double f) const {
+  if (!(f_max > 0) || !(f0 > 0)) return 0;
+  return L_max * std::log10(1 + std::abs(f) / f0) / std::log10(1 + f_max / f0);
+}
+
+namespace {
+
+// ---- Layout ----------------------------------------------------------------------------------
+
+struct Box {
+  double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+  void add(double x, double y) {
+    x0 = std::min(x0, x), y0 = std::min(y0, y), x1 = std::max(x1, x), y1 = std::max(y1, y);
+  }
+  void add(const Points2& P) {
+    for (Eigen::Index j = 0; j < P.cols(); ++j) add(P(0, j), P(1, j));
+  }
+  double w() const { return std::max(x1 - x0, 1e-12); }
+  double h() const { return std::max(y1 - y0, 1e-12); }
+};
+
+Box world_box(const Snapshot& s) {
+  Box b;
+  b.add(s.X0);
+  b.add(s.x);
+  for (const auto& sp : s.splines) {
+    b.add(sp.p);
+    for (const auto& c : sp.control) b.add(c[0], c[1]);
+  }
+  return b;
+}
+
+// Sizes of one panel in device units; u scales fonts, lines and margins with the panel width.
+struct PanelMetrics {
+  double u, title, legend, pad, margin, L_max;
+};
+
+PanelMetrics metrics(double panel_width) {
+  PanelMetrics m;
+  m.u = std::clamp(panel_width / 1000.0, 0.55, 2.5);
+  m.title = 30 * m.u;
+  m.legend = 78 * m.u;
+  m.pad = 8 * m.u;
+  m.L_max = std::min(0.07 * panel_width, 80 * m.u);
+  m.margin = 0.5 * m.L_max + 10 * m.u;
+  return m;
+}
+
+double auto_panel_height(const Snapshot& s, double panel_width) {
+  const PanelMetrics m = metrics(panel_width);
+  const Box b = world_box(s);
+  const double plot_w = panel_width - 2 * m.pad - 2 * m.margin;
+  double plot_h = plot_w * b.h() / b.w();
+  plot_h = std::clamp(plot_h, 60 * m.u, 1.2 * panel_width);
+  return m.title + plot_h + 2 * m.margin + m.legend;
+}
+
+bool stacked(const Snapshot& s) {
+  const Box b = world_box(s);
+  return b.w() / b.h() > 2.0; // wide bodies: four panels in one column
+}
+
+struct Rect {
+  double x, y, w, h;
+};
+
+View fit(const Box& b, const Rect& r, double margin) {
+  View v;
+  const double aw = std::max(r.w - 2 * margin, 1.0), ah = std::max(r.h - 2 * margin, 1.0);
+  v.scale = std::min(aw / b.w(), ah / b.h());
+  const double cx = 0.5 * (b.x0 + b.x1), cy = 0.5 * (b.y0 + b.y1);
+  v.ox = r.x + 0.5 * r.w - v.scale * cx;
+  v.oy = r.y + 0.5 * r.h + v.scale * cy;
+  return v;
+}
+
+Rect plot_rect(const Rect& panel, const PanelMetrics& m) {
+  return {panel.x + m.pad, panel.y + m.title, panel.w - 2 * m.pad, panel.h - m.title - m.legend};
+}
+
+ArrowScale arrow_scale(const Snapshot& s, double L_max, double decades) {
+  ArrowScale a;
+  for (const auto& sp : s.splines)
+    if (sp.f.cols() > 0) a.f_max = std::max(a.f_max, sp.f.colwise().norm().maxCoeff());
+  if (s.F_act.cols() > 0) a.f_max = std::max(a.f_max, s.F_act.colwise().norm().maxCoeff());
+  a.f0 = a.f_max * std::pow(10.0, -decades);
+  a.L_max = L_max;
+  return a;
+}
+
+std::string fmt(const char* f, double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, f, v);
+  return buf;
+}
+
+// Compact number: 3 significant digits, scientific outside [1e-3, 1e4).
+std::string num(double v) {
+  const double a = std::abs(v);
+  if (a != 0 && (a < 1e-3 || a >= 1e4)) return fmt("%.2e", v);
+  return fmt("%.3g", v);
+}
+
+// ---- Colours -----------------------------------------------------------------------------------
+
+// Okabe-Ito, without black and yellow (too light on white), as a cyclic palette per spline point.
+constexpr unsigned kPointPalette[] = {0x0072B2, 0xE69F00, 0x009E73, 0xCC79A7, 0x56B4E9, 0xD55E00};
+constexpr int kPalette = 6;
+constexpr unsigned kMeshEdge = 0x9A9A9A, kBoundary = 0x4D4D4D, kSpline = 0x111111;
+
+// Diverging alpha map (PuOr end colours): contracting purple, neutral grey, extending orange.
+Rgb alpha_colour(double alpha, double range) {
+  const Rgb lo = hex(0x5E3C99), mid = hex(0xB0B0B0), hi = hex(0xE66101);
+  const double t = std::clamp((alpha - 1) / range, -1.0, 1.0);
+  return t < 0 ? mix(mid, lo, -t) : mix(mid, hi, t);
+}
+
+double alpha_range(const Snapshot& s) {
+  double d = 0;
+  for (const auto& sp : s.splines)
+    if (sp.alpha.size() > 0) d = std::max(d, (sp.alpha.array() - 1).abs().maxCoeff());
+  d = std::max(d, 0.05);
+  return std::ceil(d * 20 - 1e-9) / 20; // a round range: 0.05, 0.1, 0.15, ...
+}
+
+// Viridis (matplotlib), 9 stops: perceptually uniform and colour-blind safe.
+Rgb viridis(double t) {
+  static const unsigned stops[] = {0x440154, 0x472D7B, 0x3B528B, 0x2C728E, 0x21918C,
+                                   0x28AE80, 0x5EC962, 0xADDC30, 0xFDE725};
+  t = std::clamp(t, 0.0, 1.0) * 8;
+  const int i = std::min(int(t), 7);
+  return mix(hex(stops[i]), hex(stops[i + 1]), t - i);
+}
+
+// ---- Drawing pieces ----------------------------------------------------------------------------
+
+void triangles_path(Canvas& c, const View& v, const Points2& X, const Simplex<2>::Elements& T) {
+  for (Eigen::Index e = 0; e < T.cols(); ++e) {
+    c.move_to(v.px(X(0, T(0, e))), v.py(X(1, T(0, e))));
+    c.line_to(v.px(X(0, T(1, e))), v.py(X(1, T(1, e))));
+    c.line_to(v.px(X(0, T(2, e))), v.py(X(1, T(2, e))));
+    c.close();
+  }
+}
+
+void boundary_path(Canvas& c, const View& v, const Points2& X,
+                   const std::vector<std::array<int, 2>>& edges) {
+  for (const auto& e : edges) {
+    c.move_to(v.px(X(0, e[0])), v.py(X(1, e[0])));
+    c.line_to(v.px(X(0, e[1])), v.py(X(1, e[1])));
+  }
+}
+
+void draw_mesh(Canvas& c, const View& v, const Snapshot& s, const Points2& X, double u,
+               unsigned fill, double fill_alpha) {
+  triangles_path(c, v, X, s.T);
+  c.fill(hex(fill), fill_alpha);
+  triangles_path(c, v, X, s.T);
+  c.stroke(hex(kMeshEdge), 1.0, 0.6 * u);
+  boundary_path(c, v, X, s.boundary);
+  c.stroke(hex(kBoundary), 1.0, 1.3 * u);
+}
+
+void polyline(Canvas& c, const View& v, const Points2& P) {
+  for (Eigen::Index i = 0; i < P.cols(); ++i) {
+    if (i == 0)
+      c.move_to(v.px(P(0, i)), v.py(P(1, i)));
+    else
+      c.line_to(v.px(P(0, i)), v.py(P(1, i)));
+  }
+}
+
+void spline_by_alpha(Canvas& c, const View& v, const SplineSnapshot& sp, double range, double u) {
+  for (Eigen::Index i = 0; i + 1 < sp.p.cols(); ++i) {
+    c.move_to(v.px(sp.p(0, i)), v.py(sp.p(1, i)));
+    c.line_to(v.px(sp.p(0, i + 1)), v.py(sp.p(1, i + 1)));
+    const double a = i < sp.alpha.size() ? sp.alpha[i] : 1.0;
+    c.stroke(alpha_colour(a, range), 1.0, 3.5 * u);
+  }
+}
+
+void spline_points(Canvas& c, const View& v, const Points2& P, double u) {
+  for (Eigen::Index i = 0; i < P.cols(); ++i) {
+    c.circle(v.px(P(0, i)), v.py(P(1, i)), 2.6 * u);
+    c.fill(hex(0xFFFFFF), 1.0, true);
+    c.stroke(hex(kSpline), 1.0, 1.0 * u);
+  }
+}
+
+// Force arrows (one filled path each, or a dot when the force is below the scale's f0).
+void force_arrows(Canvas& c, const View& v, const Points2& at, const Points2& F,
+                  const ArrowScale& a, double u, unsigned colour, double skip_below = -1) {
+  for (Eigen::Index i = 0; i < at.cols(); ++i) {
+    const double f = F.col(i).norm();
+    if (f <= skip_below) continue;
+    const double L = a.length(f);
+    const double x = v.px(at(0, i)), y = v.py(at(1, i));
+    if (L < 3 * u) {
+      c.circle(x, y, 2.0 * u);
+      c.fill(hex(colour), 1.0);
+    } else {
+      // A white halo under each arrow keeps overlapping arrows apart.
+      c.arrow(x, y, F(0, i) / f, -F(1, i) / f, L, 1.1 * u, std::min(9 * u, 0.5 * L), 3.6 * u);
+      c.stroke(hex(0xFFFFFF), 0.9, 1.6 * u, true);
+      c.fill(hex(colour), 1.0);
+    }
+  }
+}
+
+// A log ruler for arrow lengths: ticks at decades of force, labelled in newtons.
+void arrow_scale_bar(Canvas& c, double x, double y, const ArrowScale& a, double u) {
+  if (!(a.f_max > 0)) {
+    c.text(x, y, "no force: all spline forces are zero at this moment", 11 * u);
+    return;
+  }
+  const unsigned dark = 0x333333;
+  c.arrow(x, y, 1, 0, a.L_max, 1.3 * u, std::min(9 * u, 0.5 * a.L_max), 3.6 * u);
+  c.fill(hex(dark), 1.0);
+  c.text(x + a.L_max + 6 * u, y + 4 * u, num(a.f_max) + " N (largest)", 11 * u);
+  const int k0 = int(std::ceil(std::log10(a.f0))), k1 = int(std::floor(std::log10(a.f_max)));
+  double free_from = -1e300;       // labels that would overlap the previous one are left out
+  for (int k = k1; k >= k0; --k) { // from the largest down: the long end is labelled first
+    const double L = a.length(std::pow(10.0, k));
+    c.move_to(x + L, y - 5 * u);
+    c.line_to(x + L, y + 5 * u);
+    c.stroke(hex(dark), 1.0, 1.0 * u);
+    const std::string label = num(std::pow(10.0, k));
+    const double w = c.text_width(label, 9.5 * u);
+    if (k == k1 || x + L + w / 2 + 3 * u < free_from) {
+      c.text(x + L, y + 16 * u, label, 9.5 * u, 0.5);
+      free_from = x + L - w / 2;
+    }
+  }
+}
+
+void alpha_bar(Canvas& c, double x, double y, double w, double h, double range, double u) {
+  std::vector<std::pair<double, Rgb>> stops;
+  for (int i = 0; i <= 10; ++i) {
+    const double t = i / 10.0;
+    stops.push_back({t, alpha_colour(1 - range + 2 * range * t, range)});
+  }
+  c.gradient_rect(x, y, w, h, stops);
+  c.text(x, y + h + 12 * u, num(1 - range) + " contracting", 10 * u, 0.0);
+  c.text(x + w / 2, y + h + 12 * u, "1 neutral", 10 * u, 0.5);
+  c.text(x + w, y + h + 12 * u, "extending " + num(1 + range), 10 * u, 1.0);
+  c.text(x + w / 2, y - 4 * u, "segment colour: alpha", 10.5 * u, 0.5);
+}
+
+// ---- The four stages
+// -----------------------------------------------------------------------------
+
+struct Panel {
+  const Snapshot& s;
+  Rect rect;
+  PanelMetrics m;
+  View view;
+  ArrowScale arrows;
+  double range;
+  const FigureOptions& opt;
+};
+
+void title(Canvas& c, const Panel& P, Stage st) {
+  const double u = P.m.u;
+  const std::string t = std::string("(") + stage_letter(st) + ") " + stage_title(st);
+  c.text(P.rect.x + P.m.pad, P.rect.y + 21 * u, t, 16 * u, 0.0, true);
+  const std::string when =
+      st == Stage::Binding ? "at rest, once before the run" : "t = " + fmt("%.3f s", P.s.time);
+  c.text(P.rect.x + P.rect.w - P.m.pad, P.rect.y + 21 * u, when, 12 * u, 1.0);
+}
+
+double legend_y(const Panel& P) {
+  return P.rect.y + P.rect.h - P.m.legend;
+}
+
+void stage_binding(Canvas& c, const Panel& P) {
+  const Snapshot& s = P.s;
+  const View& v = P.view;
+  const double u = P.m.u;
+  draw_mesh(c, v, s, s.X0, u, 0xF4F4F4, 1.0);
+  // Neighbourhoods: each point's vertices in its colour, opacity by weight; its element outlined.
+  int colour_index = 0;
+  for (const auto& sp : s.splines) {
+    for (int i = 0; i < sp.W.rows(); ++i, ++colour_index) {
+      const Rgb col = hex(kPointPalette[colour_index % kPalette]);
+      double wmax = 0;
+      for (int k = sp.W.offset[i]; k < sp.W.offset[i + 1]; ++k)
+        wmax = std::max(wmax, std::abs(sp.W.weight[k]));
+      for (int k = sp.W.offset[i]; k < sp.W.offset[i + 1]; ++k) {
+        const int j = sp.W.vertex[k];
+        const double a = wmax > 0 ? 0.15 + 0.75 * std::abs(sp.W.weight[k]) / wmax : 0.5;
+        c.circle(v.px(s.X0(0, j)), v.py(s.X0(1, j)), 4.2 * u);
+        c.fill(col, a);
+      }
+      const int e = sp.element[i];
+      if (e >= 0) {
+        for (int k = 0; k < 3; ++k) {
+          const int j = s.T(k, e);
+          if (k == 0)
+            c.move_to(v.px(s.X0(0, j)), v.py(s.X0(1, j)));
+          else
+            c.line_to(v.px(s.X0(0, j)), v.py(s.X0(1, j)));
+        }
+        c.close();
+        c.stroke(col, 1.0, 1.6 * u);
+      }
+    }
+  }
+  for (const auto& sp : s.splines) {
+    if (!sp.control.empty()) {
+      for (size_t k = 0; k < sp.control.size(); ++k) {
+        const double x = v.px(sp.control[k][0]), y = v.py(sp.control[k][1]);
+        k == 0 ? c.move_to(x, y) : c.line_to(x, y);
+      }
+      c.stroke(hex(0x555555), 1.0, 1.0 * u, false, 5 * u);
+      for (const auto& g : sp.control) {
+        const double x = v.px(g[0]), y = v.py(g[1]);
+        c.rect(x - 3.5 * u, y - 3.5 * u, 7 * u, 7 * u);
+        c.fill(hex(0x555555), 1.0);
+      }
+    }
+    polyline(c, v, sp.p0);
+    c.stroke(hex(kSpline), 1.0, 1.6 * u);
+    spline_points(c, v, sp.p0, u);
+  }
+  // Legend.
+  const double y = legend_y(P) + 22 * u, x = P.rect.x + P.m.pad + 6 * u;
+  c.circle(x + 4 * u, y - 4 * u, 2.6 * u);
+  c.fill(hex(0xFFFFFF), 1.0, true);
+  c.stroke(hex(kSpline), 1.0, 1.0 * u);
+  c.text(x + 12 * u, y, "spline point", 11 * u);
+  c.rect(x + 105 * u, y - 7.5 * u, 7 * u, 7 * u);
+  c.fill(hex(0x555555), 1.0);
+  c.text(x + 118 * u, y, "control point, - - control polygon", 11 * u);
+  double xx = x + 330 * u;
+  for (int k = 0; k < 3; ++k) {
+    c.circle(xx + 9 * u * k, y - 4 * u, 4.2 * u);
+    c.fill(hex(kPointPalette[k]), 0.15 + 0.375 * k);
+  }
+  c.text(xx + 26 * u, y,
+         "neighbourhood vertices (one colour per spline point, opacity by weight); "
+         "containing element outlined",
+         11 * u);
+  std::string info;
+  for (const auto& sp : s.splines) {
+    const char* scheme = sp.scheme == Transfer::Average      ? "average"
+                         : sp.scheme == Transfer::Consistent ? "consistent"
+                                                             : "barycentric";
+    int nmin = 1 << 30, nmax = 0;
+    for (int i = 0; i < sp.W.rows(); ++i)
+      nmin = std::min(nmin, sp.W.offset[i + 1] - sp.W.offset[i]),
+      nmax = std::max(nmax, sp.W.offset[i + 1] - sp.W.offset[i]);
+    if (!info.empty()) info += ";  ";
+    info += sp.name + ": " + std::to_string(sp.p0.cols()) + " points, " + scheme;
+    if (sp.scheme != Transfer::Barycentric) info += " r = " + num(sp.radius) + " m";
+    info += ", " + std::to_string(nmin) + "-" + std::to_string(nmax) + " vertices each";
+    if (sp.fallbacks > 0) info += ", " + std::to_string(sp.fallbacks) + " fallbacks";
+    if (sp.control.empty()) info += " (control polygon not known)";
+  }
+  c.text(x, y + 22 * u, info, 10.5 * u);
+}
+
+void stage_forces(Canvas& c, const Panel& P) {
+  const Snapshot& s = P.s;
+  const View& v = P.view;
+  const double u = P.m.u;
+  draw_mesh(c, v, s, s.x, u, 0xF4F4F4, 1.0);
+  for (const auto& sp : s.splines) spline_by_alpha(c, v, sp, P.range, u);
+  for (const auto& sp : s.splines) spline_points(c, v, sp.p, u * 0.8);
+  for (const auto& sp : s.splines) force_arrows(c, v, sp.p, sp.f, P.arrows, u, kArrowColour);
+  const double y = legend_y(P) + 20 * u, x = P.rect.x + P.m.pad + 6 * u;
+  arrow_scale_bar(c, x, y, P.arrows, u);
+  c.text(x, y + 36 * u,
+         "spline-point force f_i (eq. 6): length = L log10(1 + |f|/f0) / log10(1 + f_max/f0), f0 "
+         "= " +
+             num(P.arrows.f0) + " N; dot: |f| < f0",
+         10.5 * u);
+  const double bw = std::min(260 * u, 0.3 * P.rect.w);
+  alpha_bar(c, P.rect.x + P.rect.w - P.m.pad - bw - 40 * u, y - 4 * u, bw, 10 * u, P.range, u);
+}
+
+void stage_transfer(Canvas& c, const Panel& P) {
+  const Snapshot& s = P.s;
+  const View& v = P.view;
+  const double u = P.m.u;
+  draw_mesh(c, v, s, s.x, u, 0xF4F4F4, 1.0);
+  // Neighbourhood vertices, lightly, in the colours of stage a.
+  int colour_index = 0;
+  for (const auto& sp : s.splines)
+    for (int i = 0; i < sp.W.rows(); ++i, ++colour_index)
+      for (int k = sp.W.offset[i]; k < sp.W.offset[i + 1]; ++k) {
+        const int j = sp.W.vertex[k];
+        c.circle(v.px(s.x(0, j)), v.py(s.x(1, j)), 4.2 * u);
+        c.fill(hex(kPointPalette[colour_index % kPalette]), 0.25);
+      }
+  for (const auto& sp : s.splines) {
+    polyline(c, v, sp.p);
+    c.stroke(hex(0x777777), 1.0, 1.2 * u);
+  }
+  // Vertex forces: only vertices in some neighbourhood carry F_act.
+  std::vector<char> in(s.x.cols(), 0);
+  for (const auto& sp : s.splines)
+    for (int j : sp.W.vertex) in[j] = 1;
+  Points2 at(2, 0), F(2, 0);
+  for (Eigen::Index j = 0; j < s.x.cols(); ++j)
+    if (in[j]) {
+      at.conservativeResize(2, at.cols() + 1), F.conservativeResize(2, F.cols() + 1);
+      at.col(at.cols() - 1) = s.x.col(j), F.col(F.cols() - 1) = s.F_act.col(j);
+    }
+  force_arrows(c, v, at, F, P.arrows, u, kArrowColour);
+  const double y = legend_y(P) + 20 * u, x = P.rect.x + P.m.pad + 6 * u;
+  arrow_scale_bar(c, x, y, P.arrows, u);
+  const Vec2 net = s.F_act.rowwise().sum();
+  c.text(x, y + 36 * u,
+         "vertex force F_act = W^T f (eq. 7), same arrow rule as (b); sum over vertices = (" +
+             num(net[0]) + ", " + num(net[1]) + ") N",
+         10.5 * u);
+}
+
+void stage_update(Canvas& c, const Panel& P) {
+  const Snapshot& s = P.s;
+  const View& v = P.view;
+  const double u = P.m.u;
+  // Ghost of the rest shape: filled, outline dashed, no inner edges.
+  triangles_path(c, v, s.X0, s.T);
+  c.fill(hex(kGhostColour), 1.0);
+  boundary_path(c, v, s.X0, s.boundary);
+  c.stroke(hex(0x8C8C8C), 1.0, 1.0 * u, false, 4 * u);
+  for (const auto& sp : s.splines) {
+    polyline(c, v, sp.p0);
+    c.stroke(hex(0x8C8C8C), 1.0, 1.4 * u, false, 4 * u);
+  }
+  const bool energy = P.opt.energy && s.energy_density.size() == s.T.cols();
+  double emax = 0;
+  if (energy) emax = s.energy_density.maxCoeff();
+  // Deformed body: per-element colour by sqrt of energy density (it spans a wide range near the
+  // spline ends), or a flat fill.
+  for (Eigen::Index e = 0; e < s.T.cols(); ++e) {
+    for (int k = 0; k < 3; ++k) {
+      const int j = s.T(k, e);
+      k == 0 ? c.move_to(v.px(s.x(0, j)), v.py(s.x(1, j)))
+             : c.line_to(v.px(s.x(0, j)), v.py(s.x(1, j)));
+    }
+    c.close();
+    const Rgb col =
+        energy && emax > 0 ? viridis(std::sqrt(s.energy_density[e] / emax)) : hex(0x56B4E9);
+    // Fill and a hairline of the same colour: no seams between neighbouring triangles.
+    c.fill(col, 1.0, true);
+    c.stroke(col, 1.0, 0.5 * u);
+  }
+  triangles_path(c, v, s.x, s.T);
+  c.stroke(hex(0xFFFFFF), 0.35, 0.5 * u);
+  boundary_path(c, v, s.x, s.boundary);
+  c.stroke(hex(kBoundary), 1.0, 1.3 * u);
+  for (const auto& sp : s.splines) {
+    polyline(c, v, sp.p);
+    c.stroke(hex(0xFFFFFF), 1.0, 5.5 * u);
+    spline_by_alpha(c, v, sp, P.range, u);
+  }
+  const double y = legend_y(P) + 20 * u, x = P.rect.x + P.m.pad + 6 * u;
+  c.rect(x, y - 9 * u, 18 * u, 10 * u);
+  c.fill(hex(kGhostColour), 1.0);
+  c.text(x + 24 * u, y, "rest shape (ghost), - - rest spline", 11 * u);
+  c.text(x, y + 20 * u,
+         "deformed mesh; the spline moves with it (p = B x), coloured by alpha as in (b)", 11 * u);
+  const double bw = std::min(260 * u, 0.3 * P.rect.w);
+  const double bx = P.rect.x + P.rect.w - P.m.pad - bw - 40 * u;
+  if (energy) {
+    std::vector<std::pair<double, Rgb>> stops;
+    for (int i = 0; i <= 10; ++i) stops.push_back({i / 10.0, viridis(i / 10.0)});
+    c.gradient_rect(bx, y - 4 * u, bw, 10 * u, stops);
+    c.text(bx + bw / 2, y - 8 * u, "strain-energy density [J/m^3], sqrt scale", 10.5 * u, 0.5);
+    c.text(bx, y + 18 * u, "0", 10 * u, 0.0);
+    c.text(bx + bw / 4, y + 18 * u, num(emax / 16), 10 * u, 0.5);
+    c.text(bx + bw, y + 18 * u, num(emax), 10 * u, 1.0);
+  } else {
+    alpha_bar(c, bx, y - 4 * u, bw, 10 * u, P.range, u);
+  }
+}
+
+void draw_panel(Canvas& c, const Snapshot& s, Stage st, const Rect& rect, const Box& world,
+                const FigureOptions& opt) {
+  const PanelMetrics m = metrics(rect.w);
+  Panel P{s,
+          rect,
+          m,
+          fit(world, plot_rect(rect, m), m.margin),
+          arrow_scale(s, m.L_max, opt.decades),
+          alpha_range(s),
+          opt};
+  title(c, P, st);
+  c.save_clip(rect.x, rect.y, rect.w, rect.h);
+  switch (st) {
+  case Stage::Binding:
+    stage_binding(c, P);
+    break;
+  case Stage::Forces:
+    stage_forces(c, P);
+    break;
+  case Stage::Transfer:
+    stage_transfer(c, P);
+    break;
+  case Stage::Update:
+    stage_update(c, P);
+    break;
+  case Stage::All:
+    break;
+  }
+  c.restore();
+}
+
+constexpr double kHeader = 40; // figure title band of the four-panel figure, times u
+
+} // namespace
+
+std::pair<int, int> figure_size(const Snapshot& s, Stage stage, const FigureOptions& opt) {
+  const int W = std::max(opt.width, 64);
+  if (opt.height > 0) return {W, std::max(opt.height, 64)};
+  if (stage != Stage::All) return {W, int(std::lround(auto_panel_height(s, W)))};
+  const bool col = stacked(s);
+  const double pw = col ? W : W / 2.0;
+  const double u = metrics(W).u;
+  const double ph = auto_panel_height(s, pw);
+  return {W, int(std::lround(kHeader * u + (col ? 4 : 2) * ph))};
+}
+
+View stage_view(const Snapshot& s, Stage stage, const FigureOptions& opt) {
+  const auto [W, H] = figure_size(s, stage, opt);
+  const PanelMetrics m = metrics(W);
+  return fit(world_box(s), plot_rect({0, 0, double(W), double(H)}, m), m.margin);
+}
+
+void render_figure(const Snapshot& s, Stage stage, const FigureOptions& opt,
+                   const std::string& path) {
+  const auto [W, H] = figure_size(s, stage, opt);
+  Canvas c(opt.format, W, H, path);
+  c.rect(0, 0, W, H);
+  c.fill(hex(0xFFFFFF), 1.0);
+  const Box world = world_box(s);
+  if (stage != Stage::All) {
+    draw_panel(c, s, stage, {0, 0, double(W), double(H)}, world, opt);
+  } else {
+    const double u = metrics(W).u;
+    const bool col = stacked(s);
+    const int cols = col ? 1 : 2, rows = col ? 4 : 2;
+    const double top = kHeader * u, pw = double(W) / cols, ph = (H - top) / rows;
+    std::string t = "Figure 2: " + (s.scene.empty() ? std::string("scene") : s.scene) +
+                    " at t = " + fmt("%.3f s", s.time) + " (step " + std::to_string(s.steps) + ")";
+    c.text(12 * u, 27 * u, t, 19 * u, 0.0, true);
+    const Stage order[] = {Stage::Binding, Stage::Forces, Stage::Transfer, Stage::Update};
+    for (int k = 0; k < 4; ++k) {
+      const Rect r{(k % cols) * pw, top + (k / cols) * ph, pw, ph};
+      draw_panel(c, s, order[k], r, world, opt);
+      if (k >= cols) { // thin separators between panels
+        c.move_to(r.x + 6 * u, r.y);
+        c.line_to(r.x + r.w - 6 * u, r.y);
+        c.stroke(hex(0xCCCCCC), 1.0, 1.0 * u);
+      }
+      if (k % cols > 0) {
+        c.move_to(r.x, r.y + 6 * u);
+        c.line_to(r.x, r.y + r.h - 6 * u);
+        c.stroke(hex(0xCCCCCC), 1.0, 1.0 * u);
+      }
+    }
+  }
+  c.finish();
+}
+
+} // namespace actspline::render

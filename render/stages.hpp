@@ -1,0 +1,64 @@
+// Stage figures of Figure 2 (a binding, b spline forces, c transfer, d update), drawn with Cairo
+// from a Snapshot. PNG, SVG or PDF; the same snapshot and options give the same file.
+#pragma once
+
+#include "render/snapshot.hpp"
+
+#include <string>
+
+namespace actspline::render {
+
+enum class Stage { Binding, Forces, Transfer, Update, All };
+enum class Format { Png, Svg, Pdf };
+
+/// Parses "a".."d" / "binding", "forces", "transfer", "update" / "all"; throws
+/// std::invalid_argument.
+Stage parse_stage(const std::string& s);
+/// Parses "png", "svg", "pdf"; throws std::invalid_argument.
+Format parse_format(const std::string& s);
+const char* stage_letter(Stage s); ///< "a".."d", "all"
+const char* stage_title(Stage s);  ///< "binding", "spline forces", ...
+const char* extension(Format f);   ///< ".png", ".svg", ".pdf"
+
+struct FigureOptions {
+  int width = 1200; ///< pixels (PNG) or points (SVG, PDF)
+  int height = 0;   ///< 0: chosen from the body's aspect ratio
+  Format format = Format::Png;
+  /// Arrow lengths are log-scaled over this many decades below the largest force (see legend).
+  double decades = 3;
+  bool energy = true; ///< stage d: colour elements by strain-energy density
+};
+
+/// How arrow lengths follow forces: L(f) = L_max log10(1 + |f|/f0) / log10(1 + f_max/f0) pixels,
+/// with f0 = f_max 10^-decades. A force 10^k times smaller than the largest is still drawn with
+/// (decades - k)/decades of the largest length, roughly, so forces over `decades` orders of
+/// magnitude stay visible; forces below f0 are drawn as dots.
+struct ArrowScale {
+  double f_max = 0, f0 = 0, L_max = 0;
+  double length(double f) const;
+};
+
+/// World-to-device transform of a panel: device = (ox + scale x, oy - scale y).
+struct View {
+  double scale = 1, ox = 0, oy = 0;
+  double px(double x) const { return ox + scale * x; }
+  double py(double y) const { return oy - scale * y; }
+};
+
+/// The size a figure of `stage` gets with `opt` (resolves height = 0).
+std::pair<int, int> figure_size(const Snapshot& s, Stage stage, const FigureOptions& opt);
+
+/// The view of the plot area of a single-stage figure (not All): what test and callers use to
+/// find a world point in the image.
+View stage_view(const Snapshot& s, Stage stage, const FigureOptions& opt);
+
+/// Renders one stage (or All: the four-panel Figure 2) to `path`. Throws std::runtime_error when
+/// Cairo cannot write the file.
+void render_figure(const Snapshot& s, Stage stage, const FigureOptions& opt,
+                   const std::string& path);
+
+/// Colours the figures use, exposed so tests can look for them (0xRRGGBB).
+inline constexpr unsigned kArrowColour = 0x009E73; ///< Okabe-Ito bluish green
+inline constexpr unsigned kGhostColour = 0xDDDDDD; ///< rest shape behind the deformed mesh
+
+} // namespace actspline::render
