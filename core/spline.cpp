@@ -194,18 +194,32 @@ constexpr double kGLw[7] = {0.4179591836734693877551, 0.3818300505051189449504,
 } // namespace
 
 template <int D> double Spline<D>::arc(double u0, double u1) const {
-  // Gauss-Legendre on sub-intervals that never straddle a piece boundary (where the integrand
-  // may have a kink), 8 sub-intervals per piece: ample for cubics.
+  // Adaptive Gauss-Legendre: each sub-interval (never straddling a piece boundary, where the
+  // speed |p'| may have a kink) is accepted when its 7-point rule agrees with the sum over its
+  // two halves to 1e-13 of the curve's length scale, and halved otherwise. Where the speed
+  // nearly vanishes (a cusp-like turn) |p'| is not smooth and the halving does the work.
   const int pieces = basis_ == Basis::BSpline ? int(g_.size()) - degree_ : int(g_.size()) - 1;
   const int sub = 8 * pieces;
+  auto rule = [&](double lo, double hi) {
+    const double mid = 0.5 * (lo + hi), half = 0.5 * (hi - lo);
+    double r = 0;
+    for (int q = 0; q < 7; ++q) r += kGLw[q] * half * tangent(mid + half * kGLx[q]).norm();
+    return r;
+  };
+  double scale = 0; // a length scale for the absolute tolerance: the control polygon's length
+  for (size_t k = 1; k < g_.size(); ++k) scale += (g_[k] - g_[k - 1]).norm();
+  const double tol = 1e-13 * scale;
+  auto adapt = [&](auto&& self, double lo, double hi, double whole, int depth) -> double {
+    const double mid = 0.5 * (lo + hi), left = rule(lo, mid), right = rule(mid, hi);
+    if (depth >= 40 || std::abs(left + right - whole) <= tol * (hi - lo)) return left + right;
+    return self(self, lo, mid, left, depth + 1) + self(self, mid, hi, right, depth + 1);
+  };
   double total = 0;
   const double a = std::min(u0, u1), b = std::max(u0, u1);
   const int i0 = int(std::floor(a * sub)), i1 = std::min(sub - 1, int(std::floor(b * sub)));
   for (int i = i0; i <= i1; ++i) {
     const double lo = std::max(a, double(i) / sub), hi = std::min(b, double(i + 1) / sub);
-    if (hi <= lo) continue;
-    const double mid = 0.5 * (lo + hi), half = 0.5 * (hi - lo);
-    for (int q = 0; q < 7; ++q) total += kGLw[q] * half * tangent(mid + half * kGLx[q]).norm();
+    if (hi > lo) total += adapt(adapt, lo, hi, rule(lo, hi), 0);
   }
   return u1 >= u0 ? total : -total;
 }

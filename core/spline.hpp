@@ -28,7 +28,8 @@ public:
   void weight_derivatives(double u, Eigen::VectorXd& out) const;
   Vec eval(double u) const;    ///< p(u), eq. (1)
   Vec tangent(double u) const; ///< dp/du (not normalised)
-  /// Arc length between u = 0 and u = 1 (adaptive Gauss-Legendre to ~1e-12 relative).
+  /// Arc length between u = 0 and u = 1 (adaptive 7-point Gauss-Legendre, absolute error about
+  /// 1e-13 times the control polygon's length).
   double length() const;
   /// n + 1 points p_0..p_n evenly spaced in arc length from u = 0 to u = 1: the spline points.
   /// The arc lengths between consecutive points agree to `rel_tol` relative to their mean;

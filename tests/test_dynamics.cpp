@@ -1,0 +1,513 @@
+// The simulation loop (Figure 2) as physics: conservation on a free body, the quasi-static
+// contraction of a bar against the 1D balance, integrator stability, pins, gravity, static
+// loads, and the numerical-error guard.
+#include <doctest/doctest.h>
+
+#include "core/simulation.hpp"
+#include "tests/support.hpp"
+
+#include <Eigen/Cholesky>
+
+#include <cmath>
+#include <sstream>
+#include <string>
+#include <vector>
+
+using namespace actspline;
+using test::D2;
+using test::D3;
+
+namespace {
+
+constexpr Transfer kSchemes[] = {Transfer::Barycentric, Transfer::Average, Transfer::Consistent};
+
+std::string name(Transfer t) {
+  switch (t) {
+  case Transfer::Barycentric:
+    return "barycentric";
+  case Transfer::Average:
+    return "average";
+  case Transfer::Consistent:
+    return "consistent";
+  }
+  return "?";
+}
+
+std::string name(Integrator i) {
+  switch (i) {
+  case Integrator::SymplecticEuler:
+    return "symplectic-euler";
+  case Integrator::ImplicitEuler:
+    return "implicit-euler";
+  case Integrator::Static:
+    return "static";
+  }
+  return "?";
+}
+
+template <int D>
+SplineSpec<D> spline(const test::Points<D>& points, Transfer scheme, double radius_m, double kappa,
+                     double eta, double alpha) {
+  SplineSpec<D> s;
+  s.name = "muscle";
+  s.points = points;
+  s.bind.scheme = scheme;
+  s.bind.radius = radius_m;
+  s.bind.radius_in_edges = false;
+  s.kappa = kappa;
+  s.eta = eta;
+  s.activation.alpha = Eigen::VectorXd::Constant(1, alpha);
+  return s;
+}
+
+/// A curved spline inside the bar [0, 1] x [-0.05, 0.05] (x [-0.05, 0.05]): a Catmull-Rom arc
+/// that bends in y (and twists in z), so its forces have moments about the origin.
+template <int D> test::Points<D> curved_points(int n) {
+  std::vector<test::Vec<D>> g(3, test::Vec<D>::Zero());
+  g[0][0] = 0.1, g[1][0] = 0.5, g[2][0] = 0.9;
+  g[0][1] = -0.03, g[1][1] = 0.03, g[2][1] = -0.02;
+  if constexpr (D == 3) g[0][2] = 0.025, g[2][2] = -0.03;
+  const auto p = Spline<D>(g, Basis::CatmullRom).sample_arclength(n);
+  test::Points<D> P(D, n + 1);
+  for (int i = 0; i <= n; ++i) P.col(i) = p[i];
+  return P;
+}
+
+/// Total energy: kinetic + elastic + spline springs.
+template <int D> double total_energy(const Simulation<D>& s) {
+  return s.kinetic_energy() + s.elastic_energy() + s.spline_energy();
+}
+
+template <int D> double total_mass(const Simulation<D>& s) {
+  return s.elasticity().masses().sum();
+}
+
+/// Runs `steps` steps, tracking the largest momenta and a typical speed sqrt(2 KE / m).
+template <int D> struct Drift { double p = 0, L = 0, speed = 0; };
+template <int D> Drift<D> run_and_track(Simulation<D>& s, int steps) {
+  Drift<D> d;
+  for (int k = 0; k < steps; ++k) {
+    s.step();
+    d.p = std::max(d.p, s.linear_momentum().norm());
+    d.L = std::max(d.L, s.angular_momentum().norm());
+    d.speed = std::max(d.speed, std::sqrt(2 * s.kinetic_energy() / total_mass(s)));
+  }
+  return d;
+}
+
+/// The free bar of the conservation tests: 1 x 0.1 (x 0.1), corotational, E = 1e5.
+template <int D> std::shared_ptr<const Mesh<D>> free_bar() {
+  return D == 2 ? test::bar<D>(1, 0.1, 0.1, 20, 4) : test::bar<D>(1, 0.1, 0.1, 10, 2);
+}
+
+template <int D> SimulationSpec<D> free_spec(Transfer scheme, Integrator integrator) {
+  SimulationSpec<D> spec;
+  spec.material.youngs = 1e5;
+  spec.material.model = ElasticModel::Corotational;
+  spec.integrator = integrator;
+  spec.dt = integrator == Integrator::SymplecticEuler ? 1e-4 : 1e-3;
+  // radius: two edge lengths of the coarser direction
+  spec.splines.push_back(spline<D>(curved_points<D>(16), scheme, D == 2 ? 0.1 : 0.2, 1000, 2, 0.8));
+  return spec;
+}
+
+} // namespace
+
+TEST_CASE_TEMPLATE("free body with an active spline: linear momentum stays zero", T, D2, D3) {
+  constexpr int D = T::value;
+  const auto mesh = free_bar<D>();
+  for (Integrator integrator : {Integrator::SymplecticEuler, Integrator::ImplicitEuler})
+    for (Transfer scheme : kSchemes) {
+      CAPTURE(name(integrator));
+      CAPTURE(name(scheme));
+      Simulation<D> sim(mesh, free_spec<D>(scheme, integrator));
+      REQUIRE(sim.splines()[0].binding.fallbacks() == 0);
+      const Drift<D> d = run_and_track(sim, integrator == Integrator::SymplecticEuler ? 300 : 60);
+      const double m = total_mass(sim);
+      MESSAGE(name(integrator), " ", name(scheme), ": max |p| / (m v) = ", d.p / (m * d.speed),
+              ", typical speed ", d.speed, " m/s");
+      REQUIRE(d.speed > 1e-3); // the spline did move the body
+      // Round-off bound: |p| <= 1e-10 m v, v = max over the run of sqrt(2 KE / m).
+      CHECK(d.p <= 1e-10 * m * d.speed);
+    }
+}
+
+TEST_CASE_TEMPLATE("free body, symplectic Euler: angular momentum stays zero with B = W transfer",
+                   T, D2, D3) {
+  constexpr int D = T::value;
+  const auto mesh = free_bar<D>();
+  const double R = mesh->rest().colwise().norm().maxCoeff(); // lever arm about the origin
+  for (Transfer scheme : kSchemes) {
+    CAPTURE(name(scheme));
+    Simulation<D> sim(mesh, free_spec<D>(scheme, Integrator::SymplecticEuler));
+    const Drift<D> d = run_and_track(sim, 300);
+    const double m = total_mass(sim), ref = m * d.speed * R;
+    MESSAGE(name(scheme), ": max |L| / (m v R) = ", d.L / ref);
+    REQUIRE(d.speed > 1e-3);
+    if (scheme == Transfer::Average) {
+      // W != B: forces are applied at the neighbourhood centroids, not at the spline points,
+      // so the couple of a curved spline's pull does not cancel (DESIGN.md: torque error).
+      CHECK(d.L > 1e-6 * ref);
+    } else {
+      // Round-off bound: |L| <= 1e-10 m v R.
+      CHECK(d.L <= 1e-10 * ref);
+    }
+  }
+}
+
+namespace {
+
+/// Middle-half strain of the spline of a free bar contracted statically (see the test).
+template <int D>
+double middle_strain(int n_along, int n_across, Transfer scheme, double radius, int n, int& fb) {
+  const double E = 1e5, height = 0.1, depth = 0.1, A = height * depth;
+  const auto mesh = test::bar<D>(1, height, depth, n_along, n_across);
+  SimulationSpec<D> spec;
+  spec.material.youngs = E;
+  spec.material.model = ElasticModel::Linear;
+  spec.material.thickness = depth;
+  spec.integrator = Integrator::Static;
+  spec.dt = 1;
+  const test::Points<D> P = test::segment_points<D>(test::Vec<D>::Zero(), test::ex<D>(), n);
+  spec.splines.push_back(spline<D>(P, scheme, radius, E * A, 0, 0.9));
+  Simulation<D> sim(mesh, spec);
+  fb = sim.splines()[0].binding.fallbacks();
+  sim.step();
+  const test::Points<D> p = sim.spline_points(0);
+  const int a = n / 4, b = 3 * n / 4;
+  return (p.col(b) - p.col(a)).norm() / (P.col(b) - P.col(a)).norm() - 1;
+}
+
+} // namespace
+
+TEST_CASE("contracted free bar (2D): middle-half strain matches the 1D balance") {
+  // 1D balance. The spline is n springs in series, k_i = kappa / l0_i, all at alpha = 0.9. In
+  // the middle of the bar (away from the ends, Saint-Venant) every spline segment and the bar
+  // share the same strain eps. Segment tension T = k_i (l_i - alpha l0_i) = kappa (1 + eps -
+  // alpha); the bar, free at its ends, carries the opposite compression E A eps (uniaxial stress,
+  // so nu does not enter). Balance T + E A eps = 0 gives
+  //   eps = -kappa (1 - alpha) / (E A + kappa) = -1000 x 0.1 / (1000 + 1000) = -0.05
+  // with kappa = E A = 1e5 x 0.1 x 0.1 = 1000 N.
+  const double E = 1e5, A = 0.1 * 0.1, kappa = E * A, alpha = 0.9;
+  const double want = -kappa * (1 - alpha) / (E * A + kappa);
+  REQUIRE(want == doctest::Approx(-0.05));
+  for (Transfer scheme : {Transfer::Barycentric, Transfer::Consistent})
+    for (auto [nx, ny] : {std::pair{40, 4}, {80, 8}}) {
+      CAPTURE(name(scheme));
+      CAPTURE(nx);
+      int fb = 0;
+      const double eps = middle_strain<2>(nx, ny, scheme, 0.03, 40, fb);
+      MESSAGE("2D ", name(scheme), " ", nx, "x", ny, ": middle-half strain ", eps, " (",
+              100 * (eps / want - 1), "% off)");
+      CHECK(fb == 0);
+      CHECK(std::abs(eps / want - 1) <= 0.005);
+    }
+}
+
+TEST_CASE("contracted free bar (3D box): middle-half strain matches the 1D balance") {
+  // Same balance as in 2D with A = ly lz = 0.01: eps = -0.05.
+  const double want = -0.05;
+  for (Transfer scheme : {Transfer::Barycentric, Transfer::Consistent})
+    for (auto [nx, ny] : {std::pair{20, 2}, {24, 3}}) {
+      CAPTURE(name(scheme));
+      CAPTURE(nx);
+      int fb = 0;
+      // Radius 0.06: the box's cells are 0.05 and 0.042 long, so a ball of radius 0.03 around
+      // the axis catches one plane of vertices at most (coplanar: a consistent fit is singular).
+      const double eps = middle_strain<3>(nx, ny, scheme, 0.06, 40, fb);
+      MESSAGE("3D ", name(scheme), " ", nx, "x", ny, "x", ny, ": middle-half strain ", eps, " (",
+              100 * (eps / want - 1), "% off)");
+      CHECK(fb == 0);
+      CHECK(std::abs(eps / want - 1) <= 0.005);
+    }
+}
+
+namespace {
+
+/// A stiff spline on the vertex row y = 0 of a 10 x 2 rectangle (spline points at vertices).
+struct Stiff {
+  std::shared_ptr<const Mesh<2>> mesh = test::bar<2>(1, 0.1, 0.1, 10, 2);
+  SimulationSpec<2> spec;
+  double dt_crit = 0;
+  Stiff() {
+    spec.material.youngs = 1e5;
+    spec.material.model = ElasticModel::Linear;
+    const double kappa = 1e5;
+    spec.splines.push_back(
+        spline<2>(test::segment_points<2>(Eigen::Vector2d(0, 0), Eigen::Vector2d(1, 0), 10),
+                  Transfer::Barycentric, 0, kappa, 0, 0.8));
+    // dt_crit ~ 2 sqrt(m / k) for the stiffest spring (k = kappa / l0 = 1e6 N/m) and the
+    // lightest vertex it moves.
+    const Elasticity<2> el(*mesh, spec.material);
+    dt_crit = 2 * std::sqrt(el.masses().minCoeff() / (kappa / 0.1));
+  }
+};
+
+/// Runs until `steps` or a NumericalError; returns the largest total energy seen (inf on error).
+double max_energy(Simulation<2>& sim, int steps) {
+  double worst = total_energy(sim);
+  try {
+    for (int k = 0; k < steps; ++k) {
+      sim.step();
+      worst = std::max(worst, total_energy(sim));
+    }
+  } catch (const NumericalError&) {
+    return INFINITY;
+  }
+  return worst;
+}
+
+} // namespace
+
+TEST_CASE("implicit Euler stays bounded at 5 dt_crit, where symplectic Euler diverges") {
+  Stiff s;
+  const double E0 = [&] {
+    Simulation<2> sim(s.mesh, s.spec);
+    return total_energy(sim); // the spline's stored energy at t = 0 (alpha 0.8)
+  }();
+  REQUIRE(E0 > 0);
+  auto run = [&](Integrator integrator, double dt, int steps) {
+    SimulationSpec<2> spec = s.spec;
+    spec.integrator = integrator;
+    spec.dt = dt;
+    Simulation<2> sim(s.mesh, spec);
+    const double worst = max_energy(sim, steps);
+    return std::pair{worst, sim.x().allFinite()};
+  };
+  const auto [se_big, se_big_finite] = run(Integrator::SymplecticEuler, 5 * s.dt_crit, 200);
+  const auto [ie_big, ie_big_finite] = run(Integrator::ImplicitEuler, 5 * s.dt_crit, 200);
+  const auto [se_small, se_small_finite] = run(Integrator::SymplecticEuler, 0.1 * s.dt_crit, 2000);
+  MESSAGE("dt_crit ~ ", s.dt_crit, " s; max E / E0: symplectic at 5 dt_crit ", se_big / E0,
+          ", implicit at 5 dt_crit ", ie_big / E0, ", symplectic at 0.1 dt_crit ", se_small / E0);
+  CHECK(se_big > 1e3 * E0); // diverged (or threw NumericalError)
+  CHECK(ie_big_finite);
+  CHECK(se_small_finite);
+  CHECK(se_big_finite); // a diverging run is rolled back to its last good state
+  // Bounded: no external work and no damping in the model, so a stable integrator keeps the
+  // energy near E0 (symplectic Euler's modified energy oscillates by O(h) around it; whether
+  // implicit Euler never exceeds E0 is the next test).
+  CHECK(ie_big <= 1.5 * E0);
+  CHECK(se_small <= 1.5 * E0);
+}
+
+TEST_CASE("implicit Euler dissipates: the total energy never grows") {
+  // Backward Euler on a convex potential (linear elasticity; a spline stretched beyond alpha l0)
+  // loses energy every step: E1 - E0 = -|v1 - v0|_M^2 / 2 - dx^T H dx / 2 <= 0. Here the spline
+  // runs along the vertex row y = 0 of a symmetric mesh and stays nearly straight, so the system
+  // is nearly linear and one linearised Newton step is (almost) the exact backward Euler step,
+  // provided its right-hand side carries the whole stiffness, h (f - h K v) with
+  // K = K_elastic + W^T H B, consistently with the matrix M + h^2 K. More Newton steps converge
+  // to the exact step whatever the first one did.
+  for (int newton : {1, 2}) {
+    CAPTURE(newton);
+    Stiff s;
+    s.spec.integrator = Integrator::ImplicitEuler;
+    s.spec.dt = 5 * s.dt_crit;
+    s.spec.newton_iterations = newton;
+    s.spec.newton_tolerance = 1e-12;
+    Simulation<2> sim(s.mesh, s.spec);
+    const double E0 = total_energy(sim);
+    double previous = E0, worst_growth = 0;
+    int grew = 0;
+    for (int k = 0; k < 100; ++k) {
+      sim.step();
+      const double E = total_energy(sim);
+      if (E > previous * (1 + 1e-9)) ++grew;
+      worst_growth = std::max(worst_growth, E / previous - 1);
+      previous = E;
+    }
+    MESSAGE("implicit Euler at 5 dt_crit, ", newton, " Newton step(s): energy grew in ", grew,
+            " of 100 steps (worst step +", 100 * worst_growth, "%), E(100) / E0 = ", previous / E0);
+    CHECK(grew == 0);
+    CHECK(previous < 0.1 * E0);
+  }
+}
+
+TEST_CASE_TEMPLATE("pinned vertices do not move, and gravity bends a cantilever downward", T, D2,
+                   D3) {
+  constexpr int D = T::value;
+  const auto mesh = D == 2 ? test::bar<D>(1, 0.1, 0.1, 20, 2) : test::bar<D>(1, 0.1, 0.1, 10, 1);
+  SimulationSpec<D> base;
+  base.material.youngs = 1e8;
+  base.material.model = ElasticModel::Linear;
+  for (int v = 0; v < mesh->n_vertices(); ++v)
+    if (mesh->rest()(0, v) == 0.0) base.pinned.push_back(v);
+  base.gravity[1] = -9.81;
+  for (Integrator integrator :
+       {Integrator::SymplecticEuler, Integrator::ImplicitEuler, Integrator::Static}) {
+    CAPTURE(name(integrator));
+    SimulationSpec<D> spec = base;
+    spec.integrator = integrator;
+    spec.dt = integrator == Integrator::SymplecticEuler ? 1e-5 : 1e-3;
+    if (integrator != Integrator::Static) // a spline too, so the pinned vertices feel it
+      spec.splines.push_back(
+          spline<D>(test::segment_points<D>(test::Vec<D>::Zero(), 0.5 * test::ex<D>(), 5),
+                    Transfer::Consistent, 0.1, 100, 1, 0.9));
+    Simulation<D> sim(mesh, spec);
+    for (int k = 0; k < 20; ++k) sim.step();
+    double pinned_moved = 0;
+    for (int v : spec.pinned) pinned_moved += (sim.x().col(v) - mesh->rest().col(v)).norm();
+    CHECK(pinned_moved == 0.0);
+    CHECK(sim.max_displacement() > 0);
+  }
+  // Static: the whole bar sags, more with distance from the wall.
+  SimulationSpec<D> spec = base;
+  spec.integrator = Integrator::Static;
+  Simulation<D> sim(mesh, spec);
+  sim.step();
+  const test::Points<D> u = sim.x() - mesh->rest();
+  std::vector<double> sag; // y displacement of the bottom-front edge, by x
+  for (int v = 0; v < mesh->n_vertices(); ++v)
+    if (mesh->rest()(1, v) == mesh->lower()[1] &&
+        (D == 2 || mesh->rest()(D - 1, v) == mesh->lower()[D - 1]))
+      sag.push_back(u(1, v));
+  REQUIRE(sag.size() == (D == 2 ? 21u : 11u));
+  for (size_t i = 1; i < sag.size(); ++i) CHECK(sag[i] < sag[i - 1]);
+  CHECK(u.row(1).maxCoeff() <= 1e-12);
+  MESSAGE(D, "D cantilever under gravity: tip sag ", sag.back(), " m");
+}
+
+TEST_CASE_TEMPLATE("static solve under a nodal load equals the linear solution K u = f", T, D2,
+                   D3) {
+  constexpr int D = T::value;
+  const auto mesh = D == 2 ? test::bar<D>(1, 0.1, 0.1, 10, 2) : test::bar<D>(1, 0.1, 0.1, 6, 1);
+  SimulationSpec<D> spec;
+  spec.material.youngs = 1e6;
+  spec.material.model = ElasticModel::Linear;
+  spec.integrator = Integrator::Static;
+  spec.loads = test::Points<D>::Zero(D, mesh->n_vertices());
+  std::vector<char> fixed(size_t(mesh->n_vertices()), 0);
+  for (int v = 0; v < mesh->n_vertices(); ++v) {
+    if (mesh->rest()(0, v) == 0.0) spec.pinned.push_back(v), fixed[size_t(v)] = 1;
+    if (mesh->rest()(0, v) == 1.0) spec.loads(1, v) = -0.5, spec.loads(0, v) = 0.2;
+  }
+  Simulation<D> sim(mesh, spec);
+  sim.step();
+  const test::Points<D> u = sim.x() - mesh->rest();
+  // Reference: K assembled from the element stiffnesses, pinned dofs removed, dense solve.
+  const int n = D * mesh->n_vertices();
+  Eigen::MatrixXd K = Eigen::MatrixXd::Zero(n, n);
+  const auto& T_ = mesh->elements();
+  for (int e = 0; e < mesh->n_elements(); ++e) {
+    const auto Ke = sim.elasticity().element_stiffness(e, mesh->rest());
+    for (int a = 0; a <= D; ++a)
+      for (int b = 0; b <= D; ++b)
+        K.block(D * T_(a, e), D * T_(b, e), D, D) += Ke.block(D * a, D * b, D, D);
+  }
+  std::vector<int> free;
+  for (int i = 0; i < n; ++i)
+    if (!fixed[size_t(i / D)]) free.push_back(i);
+  const int nf = int(free.size());
+  Eigen::MatrixXd Kf(nf, nf);
+  Eigen::VectorXd ff(nf);
+  for (int a = 0; a < nf; ++a) {
+    ff[a] = spec.loads.reshaped()[free[a]];
+    for (int b = 0; b < nf; ++b) Kf(a, b) = K(free[a], free[b]);
+  }
+  const Eigen::VectorXd uf = Kf.ldlt().solve(ff);
+  double err = 0;
+  for (int a = 0; a < nf; ++a) err = std::max(err, std::abs(u.reshaped()[free[a]] - uf[a]));
+  CHECK(err <= 1e-8 * uf.cwiseAbs().maxCoeff());
+  CHECK(uf.cwiseAbs().maxCoeff() > 1e-4); // a visible deflection
+}
+
+TEST_CASE("a step that produces NaN throws NumericalError and keeps the last good state") {
+  // A state in which every spline segment has zero length (the body collapsed onto the origin,
+  // so p = B x = 0 exactly): the direction e = d / |d| is 0 / 0, and the spline forces and then
+  // the whole state become NaN within the step.
+  Stiff s;
+  s.spec.integrator = Integrator::SymplecticEuler;
+  s.spec.dt = 0.1 * s.dt_crit;
+  Simulation<2> sim(s.mesh, s.spec);
+  for (int k = 0; k < 3; ++k) sim.step();
+  const test::Points<2> x = test::Points<2>::Zero(2, s.mesh->n_vertices());
+  sim.set_state(x, sim.v());
+  const test::Points<2> v = sim.v();
+  bool thrown = false;
+  try {
+    sim.step();
+  } catch (const NumericalError& e) {
+    thrown = true;
+    const std::string what = e.what();
+    CAPTURE(what);
+    CHECK(what.find("step 4 ") != std::string::npos);
+    CHECK(what.find("integrate") != std::string::npos);
+    CHECK(what.find("non-finite") != std::string::npos);
+    // The diagnosis names the worst element of the last good state (the one kept).
+    const auto [worst, det] = sim.elasticity().worst_element(x);
+    std::ostringstream os;
+    os << "smallest det F " << det << " in element " << worst;
+    const std::string want = os.str();
+    CAPTURE(want);
+    CHECK(what.find(want) != std::string::npos);
+  }
+  CHECK(thrown);
+  CHECK(sim.steps() == 3);
+  CHECK(sim.x() == x);
+  CHECK(sim.v() == v);
+  CHECK(sim.x().allFinite());
+}
+
+TEST_CASE("a diverging explicit run throws NumericalError and keeps the last good state") {
+  Stiff s;
+  s.spec.integrator = Integrator::SymplecticEuler;
+  s.spec.dt = 100 * s.dt_crit;
+  Simulation<2> sim(s.mesh, s.spec);
+  bool thrown = false;
+  for (int k = 0; k < 1000 && !thrown; ++k) {
+    const test::Points<2> x = sim.x(), v = sim.v();
+    const long steps = sim.steps();
+    const double t = sim.time();
+    try {
+      sim.step();
+    } catch (const NumericalError& e) {
+      thrown = true;
+      const std::string what = e.what();
+      CAPTURE(what);
+      CHECK(what.find("step " + std::to_string(steps + 1) + " ") != std::string::npos);
+      CHECK(what.find("integrate") != std::string::npos);
+      CHECK(sim.steps() == steps);
+      CHECK(sim.time() == t);
+      CHECK(sim.x() == x);
+      CHECK(sim.v() == v);
+      CHECK(sim.x().allFinite());
+      CHECK(sim.v().allFinite());
+      // The last good state is within the guard's 100 body sizes of rest.
+      CHECK(sim.max_displacement() <= 100 * (s.mesh->upper() - s.mesh->lower()).norm());
+    }
+  }
+  CHECK(thrown);
+}
+
+TEST_CASE("an inverted element alone is not an error, and the co-rotational body recovers") {
+  // One interior vertex is shot through its neighbours in a single step: everything stays
+  // finite, elements invert. simulation.hpp: inversion is reported by inverted_elements(), and
+  // the co-rotational model pushes the vertex back.
+  const auto mesh = test::bar<2>(1, 0.1, 0.1, 4, 2);
+  SimulationSpec<2> spec;
+  spec.material.model = ElasticModel::Corotational;
+  spec.material.rayleigh_mass = 20;
+  spec.integrator = Integrator::SymplecticEuler;
+  spec.dt = 1e-3;
+  Simulation<2> sim(mesh, spec);
+  test::Points<2> v = test::Points<2>::Zero(2, mesh->n_vertices());
+  const int centre = 1 * 5 + 2; // vertex (2, 1) at (0.5, 0)
+  REQUIRE(mesh->rest().col(centre).isApprox(Eigen::Vector2d(0.5, 0)));
+  v(1, centre) = 100; // moves 0.1 m up, past the top row at y = 0.05
+  sim.set_state(mesh->rest(), v);
+  CHECK_NOTHROW(sim.step());
+  CHECK(sim.inverted_elements() > 0);
+  CHECK(sim.inverted_elements() == [&] {
+    int n = 0;
+    for (int e = 0; e < mesh->n_elements(); ++e) n += sim.elasticity().det_F(e, sim.x()) <= 0;
+    return n;
+  }());
+  sim.set_state(sim.x(), test::Points<2>::Zero(2, mesh->n_vertices()));
+  spec.integrator = Integrator::ImplicitEuler;
+  Simulation<2> relax(mesh, spec);
+  relax.set_state(sim.x(), sim.v());
+  for (int k = 0; k < 2000 && relax.inverted_elements() > 0; ++k) relax.step();
+  CHECK(relax.inverted_elements() == 0);
+  MESSAGE("inverted elements: ", sim.inverted_elements(), " after the shot; recovered after ",
+          relax.steps(), " implicit steps");
+}

@@ -1,0 +1,260 @@
+// Passive elasticity (linear and co-rotational P1 elements; 2D plane stress and plane strain, 3D):
+// forces are the exact negative energy gradient, the linear stiffness is the force Jacobian,
+// the rest state is stress-free, co-rotation removes rigid rotations, affine states pass the
+// patch test, and a uniform stretch stores the energy density of continuum elasticity.
+#include <doctest/doctest.h>
+
+#include "core/elasticity.hpp"
+#include "tests/support.hpp"
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+using namespace actspline;
+using test::D2;
+using test::D3;
+
+namespace {
+
+constexpr double kE = 2e5, kNu = 0.3, kThickness = 0.05;
+
+struct Case {
+  std::string name;
+  Material material;
+};
+
+/// The models to check in dimension D: linear and co-rotational, and in 2D both plane models.
+template <int D> std::vector<Case> cases() {
+  std::vector<Case> out;
+  for (ElasticModel model : {ElasticModel::Linear, ElasticModel::Corotational})
+    for (PlaneModel plane : {PlaneModel::Stress, PlaneModel::Strain}) {
+      if (D == 3 && plane == PlaneModel::Strain) continue; // no plane model in 3D
+      Material m;
+      m.youngs = kE;
+      m.poisson = kNu;
+      m.thickness = kThickness;
+      m.model = model;
+      m.plane = plane;
+      std::string name = model == ElasticModel::Linear ? "linear" : "corotational";
+      if (D == 2) name += plane == PlaneModel::Stress ? " plane-stress" : " plane-strain";
+      out.push_back({name, m});
+    }
+  return out;
+}
+
+/// A small body: [0, 0.6] x [-0.2, 0.2] (x [-0.2, 0.2] in 3D).
+template <int D> std::shared_ptr<const Mesh<D>> small_body(int n_along, int n_across) {
+  return test::bar<D>(0.6, 0.4, 0.4, n_along, n_across);
+}
+
+template <int D> test::Points<D> forces(const Elasticity<D>& el, const test::Points<D>& X) {
+  test::Points<D> F = test::Points<D>::Zero(D, X.cols());
+  el.add_forces(X, F);
+  return F;
+}
+
+/// Total integration weight: area x thickness (2D) or volume (3D).
+template <int D> double total_weight(const Mesh<D>& mesh) {
+  return mesh.total_volume() * (D == 2 ? kThickness : 1.0);
+}
+
+/// A rotation times a symmetric positive-definite stretch, plus a translation, applied to X0.
+template <int D> test::Mat<D> rotated_stretch(double angle) {
+  test::Mat<D> S = test::Mat<D>::Identity();
+  S(0, 0) = 1.08;
+  S(1, 1) = 0.95;
+  S(0, 1) = S(1, 0) = 0.03;
+  if constexpr (D == 3) {
+    S(2, 2) = 1.02;
+    S(0, 2) = S(2, 0) = -0.02;
+    S(1, 2) = S(2, 1) = 0.01;
+  }
+  return test::rotation<D>(angle) * S;
+}
+
+template <int D> test::Points<D> affine(const Mesh<D>& mesh, const test::Mat<D>& A) {
+  test::Vec<D> b = test::Vec<D>::Constant(0.3);
+  b[0] = -0.7;
+  return (A * mesh.rest()).colwise() + b;
+}
+
+} // namespace
+
+TEST_CASE_TEMPLATE("Lame parameters and masses follow from E, nu, density", T, D2, D3) {
+  constexpr int D = T::value;
+  const auto mesh = small_body<D>(3, 2);
+  for (const Case& c : cases<D>()) {
+    CAPTURE(c.name);
+    const Elasticity<D> el(*mesh, c.material);
+    CHECK(el.mu() == doctest::Approx(kE / (2 * (1 + kNu))));
+    const bool stress = D == 2 && c.material.plane == PlaneModel::Stress;
+    // Plane stress: lambda* = E nu / (1 - nu^2); otherwise lambda = E nu / ((1 + nu)(1 - 2 nu)).
+    CHECK(el.lambda() == doctest::Approx(stress ? kE * kNu / (1 - kNu * kNu)
+                                                : kE * kNu / ((1 + kNu) * (1 - 2 * kNu))));
+    CHECK(el.masses().sum() == doctest::Approx(c.material.density * total_weight(*mesh)));
+  }
+}
+
+TEST_CASE_TEMPLATE("energy and forces vanish at rest", T, D2, D3) {
+  constexpr int D = T::value;
+  const auto mesh = small_body<D>(3, 2);
+  for (const Case& c : cases<D>()) {
+    CAPTURE(c.name);
+    const Elasticity<D> el(*mesh, c.material);
+    CHECK(std::abs(el.energy(mesh->rest())) <= 1e-20);
+    CHECK(forces(el, mesh->rest()).cwiseAbs().maxCoeff() <= 1e-9);
+    // ... and a tiny deformation gives a positive energy (the test can fail).
+    CHECK(el.energy(mesh->rest() + test::random_field<D>(mesh->n_vertices(), 3, 1e-4)) > 0);
+  }
+}
+
+TEST_CASE_TEMPLATE("add_forces is minus the central-difference gradient of energy", T, D2, D3) {
+  constexpr int D = T::value;
+  const auto mesh = small_body<D>(3, 2);
+  // A rotated, stretched state with random perturbations (all elements stay positive).
+  const test::Points<D> X = affine<D>(*mesh, rotated_stretch<D>(0.7)) +
+                            test::random_field<D>(mesh->n_vertices(), 5, 0.01);
+  for (const Case& c : cases<D>()) {
+    CAPTURE(c.name);
+    const Elasticity<D> el(*mesh, c.material);
+    REQUIRE(el.worst_element(X).second > 0.5);
+    const test::Points<D> F = forces(el, X);
+    const test::Points<D> G =
+        test::fd_gradient<D>([&](const test::Points<D>& Y) { return el.energy(Y); }, X, 1e-6);
+    CHECK((F + G).cwiseAbs().maxCoeff() <= 1e-6 * F.cwiseAbs().maxCoeff());
+  }
+}
+
+TEST_CASE_TEMPLATE("stiffness: linear K is -dF/dx, co-rotational R K R^T is exact when unstressed",
+                   T, D2, D3) {
+  constexpr int D = T::value;
+  const auto mesh = small_body<D>(2, 2);
+  const int n = D * mesh->n_vertices();
+  auto assemble = [&](const Elasticity<D>& el, const test::Points<D>& X) {
+    Eigen::MatrixXd K = Eigen::MatrixXd::Zero(n, n);
+    const auto& T_ = mesh->elements();
+    for (int e = 0; e < mesh->n_elements(); ++e) {
+      const auto Ke = el.element_stiffness(e, X);
+      for (int a = 0; a <= D; ++a)
+        for (int b = 0; b <= D; ++b)
+          K.block(D * T_(a, e), D * T_(b, e), D, D) += Ke.block(D * a, D * b, D, D);
+    }
+    return K;
+  };
+  for (const Case& c : cases<D>()) {
+    CAPTURE(c.name);
+    const Elasticity<D> el(*mesh, c.material);
+    const std::function<test::Points<D>(const test::Points<D>&)> F = [&](const test::Points<D>& X) {
+      return forces(el, X);
+    };
+    if (el.is_linear()) {
+      // Anywhere: the linear model's forces are -K (x - x0).
+      const test::Points<D> X = mesh->rest() + test::random_field<D>(mesh->n_vertices(), 9, 0.05);
+      const Eigen::MatrixXd K = assemble(el, X);
+      const Eigen::MatrixXd J = test::fd_jacobian<D>(F, X, 1e-6);
+      CHECK((K + J).cwiseAbs().maxCoeff() <= 1e-6 * K.cwiseAbs().maxCoeff());
+      CHECK((K - K.transpose()).cwiseAbs().maxCoeff() <= 1e-9 * K.cwiseAbs().maxCoeff());
+    } else {
+      // A rigidly rotated rest state carries no stress, so the geometric term vanishes and
+      // the warped stiffness is the exact Jacobian.
+      const test::Points<D> X = affine<D>(*mesh, test::rotation<D>(1.1));
+      const Eigen::MatrixXd K = assemble(el, X);
+      const Eigen::MatrixXd J = test::fd_jacobian<D>(F, X, 1e-6);
+      CHECK((K + J).cwiseAbs().maxCoeff() <= 1e-6 * K.cwiseAbs().maxCoeff());
+      // At rest the warped stiffness is the linear one.
+      Material lin = c.material;
+      lin.model = ElasticModel::Linear;
+      const Elasticity<D> linear(*mesh, lin);
+      CHECK((assemble(el, mesh->rest()) - assemble(linear, mesh->rest())).cwiseAbs().maxCoeff() <=
+            1e-9 * K.cwiseAbs().maxCoeff());
+    }
+  }
+}
+
+TEST_CASE_TEMPLATE("a rigid rotation: co-rotational energy is invariant, linear energy is not", T,
+                   D2, D3) {
+  constexpr int D = T::value;
+  const auto mesh = small_body<D>(3, 2);
+  const test::Points<D> X = mesh->rest() + test::random_field<D>(mesh->n_vertices(), 13, 0.01);
+  const double angle = std::acos(0.5); // 60 degrees
+  const test::Mat<D> Q = test::rotation<D>(angle);
+  const test::Points<D> QX = (Q * X).colwise() + test::Vec<D>::Constant(0.4);
+  const test::Points<D> Q0 = Q * mesh->rest();
+  for (const Case& c : cases<D>()) {
+    CAPTURE(c.name);
+    const Elasticity<D> el(*mesh, c.material);
+    const double E = el.energy(X);
+    REQUIRE(E > 0);
+    if (!el.is_linear()) {
+      CHECK(el.energy(QX) == doctest::Approx(E).epsilon(1e-10));
+      CHECK(el.energy(Q0) <= 1e-12 * E);
+      // Forces rotate with the body.
+      CHECK((forces(el, QX) - Q * forces(el, X)).cwiseAbs().maxCoeff() <=
+            1e-9 * forces(el, X).cwiseAbs().maxCoeff());
+    } else {
+      // Linear strain of the rotated rest shape: eps = sym(Q) - I, the same in every element.
+      const test::Mat<D> eps = 0.5 * (Q + Q.transpose()) - test::Mat<D>::Identity();
+      const double psi =
+          el.mu() * eps.squaredNorm() + 0.5 * el.lambda() * eps.trace() * eps.trace();
+      CHECK(el.energy(Q0) == doctest::Approx(psi * total_weight(*mesh)).epsilon(1e-10));
+      CHECK(std::abs(el.energy(QX) - E) > 0.1 * E);
+    }
+  }
+}
+
+TEST_CASE_TEMPLATE("patch test: affine states give zero force at interior vertices", T, D2, D3) {
+  constexpr int D = T::value;
+  const auto mesh = small_body<D>(6, D == 2 ? 4 : 3);
+  const std::vector<int> interior = test::interior_vertices(*mesh);
+  REQUIRE(interior.size() == (D == 2 ? 15u : 20u)); // (nx-1)(ny-1)[(nz-1)]
+  test::Mat<D> A = test::Mat<D>::Identity() + test::random_field<D>(D, 17, 0.1);
+  for (const Case& c : cases<D>()) {
+    CAPTURE(c.name);
+    const Elasticity<D> el(*mesh, c.material);
+    // Linear: any affine map. Co-rotational: a rotation times a symmetric stretch.
+    const test::Points<D> X = affine<D>(*mesh, el.is_linear() ? A : rotated_stretch<D>(0.9));
+    const test::Points<D> F = forces(el, X);
+    const double scale = F.cwiseAbs().maxCoeff();
+    REQUIRE(scale > 1.0); // the boundary carries the stress
+    double worst = 0;
+    for (int v : interior) worst = std::max(worst, F.col(v).norm());
+    CHECK(worst <= 1e-10 * scale);
+    // Total force on a free body in any state is zero.
+    CHECK(F.rowwise().sum().norm() <= 1e-10 * scale);
+  }
+}
+
+TEST_CASE_TEMPLATE("uniform stretch: energy = weight x psi of continuum elasticity", T, D2, D3) {
+  constexpr int D = T::value;
+  const auto mesh = small_body<D>(4, 3);
+  const double s = 0.01, E = kE, nu = kNu;
+  for (const Case& c : cases<D>()) {
+    CAPTURE(c.name);
+    const Elasticity<D> el(*mesh, c.material);
+    const bool plane_stress = D == 2 && c.material.plane == PlaneModel::Stress;
+    // Uniaxial strain (x stretched by s, other directions held):
+    //   3D and plane strain: psi = (lambda + 2 mu) s^2 / 2 = E (1 - nu) / (2 (1 + nu)(1 - 2 nu))
+    //   s^2 plane stress (sigma_zz = 0): psi = E / (2 (1 - nu^2)) s^2.
+    const double psi_strain = plane_stress ? E / (2 * (1 - nu * nu)) * s * s
+                                           : E * (1 - nu) / (2 * (1 + nu) * (1 - 2 * nu)) * s * s;
+    test::Points<D> X = mesh->rest();
+    X.row(0) *= 1 + s;
+    CHECK(el.energy(X) == doctest::Approx(total_weight(*mesh) * psi_strain).epsilon(1e-10));
+    // Uniaxial stress (lateral sides free): the sides contract by nu' s with nu' = nu (3D,
+    // plane stress) or nu / (1 - nu) (plane strain), and psi = E' s^2 / 2 with E' = E (3D,
+    // plane stress) or E / (1 - nu^2) (plane strain).
+    const bool plane_strain = D == 2 && !plane_stress;
+    const double nu_eff = plane_strain ? nu / (1 - nu) : nu;
+    const double E_eff = plane_strain ? E / (1 - nu * nu) : E;
+    X = mesh->rest();
+    X.row(0) *= 1 + s;
+    for (int d = 1; d < D; ++d) X.row(d) *= 1 - nu_eff * s;
+    CHECK(el.energy(X) ==
+          doctest::Approx(total_weight(*mesh) * 0.5 * E_eff * s * s).epsilon(1e-10));
+    // The stress is uniaxial: no net force on the free lateral faces' vertices in the interior
+    // columns, i.e. all forces point along x.
+    const test::Points<D> F = forces(el, X);
+    CHECK(F.bottomRows(D - 1).cwiseAbs().maxCoeff() <= 1e-10 * F.cwiseAbs().maxCoeff());
+  }
+}
