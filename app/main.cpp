@@ -27,7 +27,10 @@ constexpr const char* kUsage =
     "\n"
     "run     runs a scene and writes DIR/report.json and DIR/state.json (DIR defaults to\n"
     "        out/<scene name>); --set overrides one scene value before validation, e.g.\n"
-    "        --set /splines/0/activation/alpha=0.8; --steps replaces duration / dt.\n"
+    "        --set /splines/0/activation/alpha=0.8; --steps replaces duration / dt. It also\n"
+    "        draws what the scene's outputs ask for: figures at chosen times (DIR/figures/),\n"
+    "        frames every k steps (DIR/frames/, DIR/flipbook.html, a video with ffmpeg),\n"
+    "        a time-lapse (DIR/timelapse.png) and charts of the time series (DIR/charts/).\n"
     "figure  runs a 2D scene up to time T (default: its duration) and draws the stages of\n"
     "        Figure 2: a binding, b spline forces, c transfer, d update, all (four panels,\n"
     "        the default); PNG by default, --size 1600x0 sets the width (0: height from\n"
@@ -85,6 +88,7 @@ int run_command(int argc, char** argv) {
   if (opt.out_dir.empty())
     opt.out_dir = cat("out/", std::filesystem::path(scene_file).stem().string());
   opt.progress = true;
+  opt.scene_json = &j;
   json report;
   if (dim == 2)
     report = run<2>(build_scene<2>(j, scene_file), scene_file, opt);

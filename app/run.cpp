@@ -1,5 +1,6 @@
 #include "app/run.hpp"
 
+#include "app/outputs.hpp"
 #include "app/scene_io.hpp"
 
 #include <chrono>
@@ -173,14 +174,23 @@ template <int D> json run(const Scene<D>& scene, const std::string& file, const 
   };
   const int every = scene.outputs.series_every;
   if (every > 0) record();
+  // Figure outputs: only when the scene asks for some (otherwise observe() returns at once and
+  // nothing is drawn).
+  OutputRenderer<D> renderer(scene, opt.scene_json, file, opt.out_dir);
+  std::string failure;
+  try {
+    renderer.observe(sim);
+  } catch (const NumericalError& e) {
+    failure = e.what();
+  }
 
   const auto t0 = Clock::now();
   auto last_print = t0;
-  std::string failure;
   try {
-    for (long i = 0; i < steps; ++i) {
+    for (long i = 0; i < steps && failure.empty(); ++i) {
       sim.step();
       if (every > 0 && (i + 1) % every == 0) record();
+      renderer.observe(sim);
       if (progress) {
         const auto now = Clock::now();
         if (now - last_print > std::chrono::milliseconds(200)) {
@@ -209,8 +219,9 @@ template <int D> json run(const Scene<D>& scene, const std::string& file, const 
     stage_ms[kStageNames[s]] = tm.seconds[s] * per;
     accounted += tm.seconds[s];
   }
-  // "rest": everything in the loop that no stage claims (recording, progress, bookkeeping).
-  stage_ms["rest"] = std::max(0.0, wall - accounted) * per;
+  // "rest": everything in the loop that no stage claims (recording, progress, bookkeeping), but
+  // not rendering, which report["rendering"] times on its own.
+  stage_ms["rest"] = std::max(0.0, wall - accounted - renderer.loop_seconds()) * per;
   report["stage_ms"] = stage_ms;
   report["solver"] = {{"factorizations", tm.factorizations},
                       {"solves", tm.solves},
@@ -219,7 +230,7 @@ template <int D> json run(const Scene<D>& scene, const std::string& file, const 
   for (auto& [what, why] : sim.skipped()) skipped.push_back({{"stage", what}, {"why", why}});
   skipped.push_back(
       {{"stage", "rigid_world"}, {"why", "the scene has no rigid bodies: no Box2D world"}});
-  skipped.push_back({{"stage", "rendering"}, {"why", "no figure outputs requested"}});
+  renderer.finish(sim, report, skipped);
   report["skipped"] = skipped;
   report["metrics"] = metrics(sim);
   if (every > 0) report["series"] = series;

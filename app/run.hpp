@@ -12,9 +12,12 @@ struct RunOptions {
   std::string out_dir;   ///< where report.json and state.json go
   long steps = -1;       ///< overrides the scene's duration / dt when >= 0
   bool progress = false; ///< progress line on stderr
+  /// The resolved scene JSON (may be null): the figures draw its control polygons.
+  const json* scene_json = nullptr;
 };
 
-/// Runs the scene and writes DIR/report.json (and DIR/state.json). Returns the report.
+/// Runs the scene and writes DIR/report.json (and DIR/state.json), and the figure outputs the
+/// scene asks for (app/outputs.hpp; report["rendering"]). Returns the report.
 /// On a NumericalError the report says "failed", the last good state is written, and the error
 /// is rethrown for the caller to print.
 template <int D>

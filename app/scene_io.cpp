@@ -295,6 +295,94 @@ std::vector<Vec<D>> spline_controls(const json& s, const Frame<D>& frame, const 
   return cps;
 }
 
+std::string g(double v) {
+  std::ostringstream os;
+  os << v;
+  return os.str();
+}
+
+// [width, height] of an output image: width 64..20000, height 0 (automatic, when allowed) or
+// 64..20000.
+void read_size(const json& o, const std::string& file, const std::string& ptr, bool auto_height,
+               int& width, int& height) {
+  const json& s = o["size"];
+  if (s.size() != 2)
+    throw SceneError(file, ptr + "/size",
+                     "must be [width, height] (got " + std::to_string(s.size()) + " numbers)");
+  const int w = s[0], h = s[1];
+  if (w < 64)
+    throw SceneError(file, ptr + "/size/0",
+                     "width must be >= 64 and <= 20000 px (got " + std::to_string(w) + ")");
+  if ((h != 0 || !auto_height) && h < 64)
+    throw SceneError(file, ptr + "/size/1",
+                     std::string("height must be ") + (auto_height ? "0 (automatic) or " : "") +
+                         ">= 64 and <= 20000 px (got " + std::to_string(h) + ")");
+  width = w, height = h;
+}
+
+template <int D> void read_outputs(const json& o, Scene<D>& sc, const std::string& file) {
+  Outputs& out = sc.outputs;
+  out.state = o["state"];
+  out.series_every = o["series_every"];
+  const std::string base = "/outputs";
+  auto flat_only = [&](const char* key) {
+    (void)key;
+    if constexpr (D != 2)
+      throw SceneError(file, base + "/" + key,
+                       "figures, frames and time-lapses are drawn for 2D scenes only (charts work "
+                       "in 3D too)");
+  };
+  for (size_t i = 0; i < o["figures"].size(); ++i) {
+    flat_only("figures");
+    const json& f = o["figures"][i];
+    const std::string ptr = base + "/figures/" + std::to_string(i);
+    FigureOutput fo;
+    fo.stage = f["stage"], fo.format = f["format"];
+    read_size(f, file, ptr, true, fo.width, fo.height);
+    const Eigen::VectorXd t = numbers(f["times"]);
+    for (Eigen::Index k = 0; k < t.size(); ++k) {
+      if (t[k] > sc.duration + 0.5 * sc.spec.dt)
+        throw SceneError(
+            file, ptr + "/times" + (f["times"].is_array() ? "/" + std::to_string(k) : ""),
+            "must be <= the scene's duration " + g(sc.duration) + " s (got " + g(t[k]) + ")");
+      fo.times.push_back(t[k]);
+    }
+    out.figures.push_back(std::move(fo));
+  }
+  if (o.contains("frames")) {
+    flat_only("frames");
+    const json& f = o["frames"];
+    const std::string ptr = base + "/frames";
+    FrameOutput& fr = out.frames;
+    fr.every = f["every"], fr.stage = f["stage"], fr.format = f["format"], fr.fps = f["fps"];
+    read_size(f, file, ptr, true, fr.width, fr.height);
+    const bool png = fr.format == "png";
+    fr.video = f.value("video", png ? "mp4" : "none");
+    fr.flipbook = f.value("flipbook", png);
+    if (!png && fr.video != "none")
+      throw SceneError(file, ptr + "/video",
+                       "a video is made from PNG frames: set format to png, or video to none");
+    if (!png && fr.flipbook)
+      throw SceneError(file, ptr + "/flipbook",
+                       "a flipbook embeds PNG frames: set format to png, or flipbook to false");
+  }
+  if (o.contains("timelapse")) {
+    flat_only("timelapse");
+    const json& f = o["timelapse"];
+    TimelapseOutput& tl = out.timelapse;
+    tl.every_s = f["every_s"], tl.format = f["format"];
+    tl.stage = f["stage"] == "forces" || f["stage"] == "b" ? "forces" : "update";
+    read_size(f, file, base + "/timelapse", true, tl.width, tl.height);
+  }
+  if (o.contains("charts")) {
+    const json& f = o["charts"];
+    ChartOutput& ch = out.charts;
+    ch.every = f["every"], ch.format = f["format"];
+    ch.lengths = f["lengths"], ch.energies = f["energies"], ch.momentum = f["momentum"];
+    read_size(f, file, base + "/charts", false, ch.width, ch.height);
+  }
+}
+
 } // namespace
 
 template <int D> Scene<D> build_scene(const json& j, const std::string& file) {
@@ -376,8 +464,7 @@ template <int D> Scene<D> build_scene(const json& j, const std::string& file) {
                                 : SimulationSpec<D>::SplineJacobian::Exact;
   sc.duration = j["duration"];
   sc.steps = std::max(0L, std::lround(sc.duration / sc.spec.dt));
-  sc.outputs.state = j["outputs"]["state"];
-  sc.outputs.series_every = j["outputs"]["series_every"];
+  read_outputs<D>(j["outputs"], sc, file);
   return sc;
 }
 

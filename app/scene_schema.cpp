@@ -210,10 +210,87 @@ Schema make_integrator() {
               "forces); static solves always use the exact one")});
 }
 
-Schema make_outputs() {
-  return schema("outputs",
-                {boolean("state", true, "write state.json (final positions, velocities, spline)"),
-                 integer("series_every", 0, 0, 1e9, "record metrics every k steps (0 = off)")});
+const std::vector<std::string> kStages = {"a",       "b",      "c",        "d",     "all",
+                                          "binding", "forces", "transfer", "update"};
+const std::vector<std::string> kFormats = {"png", "svg", "pdf"};
+
+Field size(json def, std::string doc) {
+  Field f = of(Kind::Integers, "size", std::move(def), "px",
+               "[width, height]: 64..20000 each, height 0 = from the body's shape; " + doc);
+  f.lo = 0, f.hi = 20000, f.min_items = 2;
+  return f;
+}
+
+Schema make_figure() {
+  Field t =
+      of(Kind::Numbers, "times", nullptr, "s",
+         "when to draw: one time or a list, each drawn after round(t / dt) steps, <= duration");
+  t.lo = 0, t.required = true;
+  return schema("figure",
+                {choice("stage", "all", kStages,
+                        "a binding, b spline forces, c transfer, d update, all: the four-panel "
+                        "Figure 2"),
+                 t, choice("format", "png", kFormats, "file format"),
+                 size(json::array({1200, 0}), "PNG pixels, SVG/PDF points")});
+}
+
+Schema make_frames() {
+  Field every = integer("every", nullptr, 1, 1e9,
+                        "one frame every k steps, step 0 included: floor(steps / k) + 1 frames");
+  every.required = true;
+  Field video =
+      choice("video", nullptr, {"none", "mp4", "gif"},
+             "DIR/animation.mp4 or .gif from the frames with ffmpeg where it is installed "
+             "(default mp4 for PNG frames, none otherwise)");
+  Field flip =
+      of(Kind::Bool, "flipbook", nullptr, "",
+         "DIR/flipbook.html: one self-contained page with every frame, a slider and a play "
+         "button (default true for PNG frames)");
+  return schema(
+      "frames",
+      {every, choice("stage", "update", kStages, "what each frame shows (as in figures)"),
+       choice("format", "png", kFormats, "frame file format"),
+       size(json::array({800, 0}), "the same for every frame"), video,
+       num("fps", 10.0, "1/s", 0, 120, "frames per second of the video and flipbook", true), flip});
+}
+
+Schema make_timelapse() {
+  Field every = positive("every_s", nullptr, "s",
+                         "time between the moments overlaid (t = 0, every_s, ..., the end)");
+  every.required = true;
+  return schema(
+      "timelapse",
+      {every,
+       choice("stage", "update", {"update", "forces", "d", "b"},
+              "update (d): the bodies, older ones fainter; forces (b): outlines and spline forces"),
+       choice("format", "png", kFormats, "file format (DIR/timelapse.<ext>)"),
+       size(json::array({1200, 0}), "one image")});
+}
+
+Schema make_charts() {
+  return schema(
+      "charts",
+      {integer("every", 10, 1, 1e9, "sample the time series every k steps (step 0 included)"),
+       boolean("lengths", true, "charts/lengths: strain of each spline, whole and middle half"),
+       boolean("energies", true, "charts/energies: kinetic, elastic and spline energy"),
+       boolean("momentum", true,
+               "charts/momentum: magnitudes of the linear and angular momentum (log scale)"),
+       choice("format", "png", kFormats, "file format"),
+       size(json::array({900, 500}), "each chart; height must be >= 64 here")});
+}
+
+Schema make_outputs(const Schema& figure, const Schema& frames, const Schema& timelapse,
+                    const Schema& charts) {
+  return schema(
+      "outputs",
+      {boolean("state", true, "write state.json (final positions, velocities, spline)"),
+       integer("series_every", 0, 0, 1e9, "record metrics every k steps (0 = off)"),
+       objects("figures", figure, "stage figures at chosen times into DIR/figures/ (2D)"),
+       object("frames", frames, "a frame sequence into DIR/frames/, a video and a flipbook (2D)",
+              nullptr),
+       object("timelapse", timelapse,
+              "DIR/timelapse: moments of the run overlaid, older ones fading (2D)", nullptr),
+       object("charts", charts, "line charts of the run's time series into DIR/charts/", nullptr)});
 }
 
 } // namespace
@@ -236,7 +313,10 @@ const Schema& scene_schema() {
     return s;
   }();
   static const Schema spline = make_spline(transfer, activation, body);
-  static const Schema integrator = make_integrator(), outputs = make_outputs();
+  static const Schema figure = make_figure(), frames = make_frames(), timelapse = make_timelapse(),
+                      charts = make_charts();
+  static const Schema integrator = make_integrator(),
+                      outputs = make_outputs(figure, frames, timelapse, charts);
   static const Schema scene = [&] {
     Field dim = integer("dimension", 2, 2, 3, "2 (triangles) or 3 (tetrahedra)");
     Field m = object("mesh", mesh, "the body", nullptr);

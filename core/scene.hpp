@@ -12,9 +12,9 @@ namespace actspline {
 
 /// A stage figure (or the four-panel Figure 2) at chosen times: DIR/figures/.
 struct FigureOutput {
-  std::string stage = "all";  ///< a|b|c|d|all (or binding, forces, transfer, update)
-  std::vector<double> times;  ///< [s]; each drawn after round(t / dt) steps
-  std::string format = "png"; ///< png | svg | pdf
+  std::string stage = "all";    ///< a|b|c|d|all (or binding, forces, transfer, update)
+  std::vector<double> times;    ///< [s]; each drawn after round(t / dt) steps
+  std::string format = "png";   ///< png | svg | pdf
   int width = 1200, height = 0; ///< pixels (PNG) or points; height 0: from the body's shape
 };
 

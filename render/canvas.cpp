@@ -4,13 +4,41 @@
 #include <cairo-svg.h>
 #include <cairo.h>
 
+#include <atomic>
 #include <cmath>
 #include <stdexcept>
 
+// LeakSanitizer (the `--sanitize` build) reads this hook: fontconfig, Pango and PLplot keep
+// process-wide caches (font configuration, font maps, driver tables) that they never free, which
+// LSan would report as leaks at exit of every program that draws text. Only those libraries are
+// exempt; leaks in actspline's own code are still reported. Unused in ordinary builds.
+extern "C" const char* __lsan_default_suppressions() {
+  return "leak:libfontconfig.so\n"
+         "leak:libpango\n"
+         "leak:libglib-2.0.so\n"
+         "leak:libgobject-2.0.so\n"
+         "leak:libharfbuzz.so\n"
+         "leak:libplplot.so\n"
+         "leak:libltdl.so\n"
+         "leak:plplot5.15.0/drivers/\n";
+}
+
 namespace actspline::render {
+
+namespace {
+std::atomic<long> g_surfaces{0};
+}
+
+void count_surface() {
+  ++g_surfaces;
+}
+long surfaces_created() {
+  return g_surfaces.load();
+}
 
 Canvas::Canvas(Format format, int width, int height, std::string path)
     : format_(format), path_(std::move(path)) {
+  count_surface();
   switch (format) {
   case Format::Png:
     surface_ = cairo_image_surface_create(CAIRO_FORMAT_ARGB32, width, height);

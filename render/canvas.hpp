@@ -23,6 +23,9 @@ inline Rgb mix(Rgb a, Rgb b, double t) {
   return {a.r + (b.r - a.r) * t, a.g + (b.g - a.g) * t, a.b + (b.b - a.b) * t};
 }
 
+/// Counts one drawing surface (Canvas or chart) for surfaces_created().
+void count_surface();
+
 /// The font every figure uses (Debian fonts-dejavu-core).
 inline constexpr const char* kFont = "DejaVu Sans";
 

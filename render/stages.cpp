@@ -90,8 +90,13 @@ struct Box {
   double h() const { return std::max(y1 - y0, 1e-12); }
 };
 
-Box world_box(const Snapshot& s) {
+Box world_box(const Snapshot& s, const FigureOptions& opt) {
   Box b;
+  if (opt.world[2] > opt.world[0] && opt.world[3] > opt.world[1]) {
+    b.add(opt.world[0], opt.world[1]);
+    b.add(opt.world[2], opt.world[3]);
+    return b;
+  }
   b.add(s.X0);
   b.add(s.x);
   for (const auto& sp : s.splines) {
@@ -117,17 +122,17 @@ PanelMetrics metrics(double panel_width) {
   return m;
 }
 
-double auto_panel_height(const Snapshot& s, double panel_width) {
+double auto_panel_height(const Snapshot& s, double panel_width, const FigureOptions& opt) {
   const PanelMetrics m = metrics(panel_width);
-  const Box b = world_box(s);
+  const Box b = world_box(s, opt);
   const double plot_w = panel_width - 2 * m.pad - 2 * m.margin;
   double plot_h = plot_w * b.h() / b.w();
   plot_h = std::clamp(plot_h, 60 * m.u, 1.2 * panel_width);
   return m.title + plot_h + 2 * m.margin + m.legend;
 }
 
-bool stacked(const Snapshot& s) {
-  const Box b = world_box(s);
+bool stacked(const Snapshot& s, const FigureOptions& opt) {
+  const Box b = world_box(s, opt);
   return b.w() / b.h() > 2.0; // wide bodies: four panels in one column
 }
 
@@ -586,18 +591,18 @@ constexpr double kHeader = 40; // figure title band of the four-panel figure, ti
 std::pair<int, int> figure_size(const Snapshot& s, Stage stage, const FigureOptions& opt) {
   const int W = std::max(opt.width, 64);
   if (opt.height > 0) return {W, std::max(opt.height, 64)};
-  if (stage != Stage::All) return {W, int(std::lround(auto_panel_height(s, W)))};
-  const bool col = stacked(s);
+  if (stage != Stage::All) return {W, int(std::lround(auto_panel_height(s, W, opt)))};
+  const bool col = stacked(s, opt);
   const double pw = col ? W : W / 2.0;
   const double u = metrics(W).u;
-  const double ph = auto_panel_height(s, pw);
+  const double ph = auto_panel_height(s, pw, opt);
   return {W, int(std::lround(kHeader * u + (col ? 4 : 2) * ph))};
 }
 
 View stage_view(const Snapshot& s, Stage stage, const FigureOptions& opt) {
   const auto [W, H] = figure_size(s, stage, opt);
   const PanelMetrics m = metrics(W);
-  return fit(world_box(s), plot_rect({0, 0, double(W), double(H)}, m), m.margin);
+  return fit(world_box(s, opt), plot_rect({0, 0, double(W), double(H)}, m), m.margin);
 }
 
 void render_figure(const Snapshot& s, Stage stage, const FigureOptions& opt,
@@ -606,12 +611,12 @@ void render_figure(const Snapshot& s, Stage stage, const FigureOptions& opt,
   Canvas c(opt.format, W, H, path);
   c.rect(0, 0, W, H);
   c.fill(hex(0xFFFFFF), 1.0);
-  const Box world = world_box(s);
+  const Box world = world_box(s, opt);
   if (stage != Stage::All) {
     draw_panel(c, s, stage, {0, 0, double(W), double(H)}, world, opt);
   } else {
     const double u = metrics(W).u;
-    const bool col = stacked(s);
+    const bool col = stacked(s, opt);
     const int cols = col ? 1 : 2, rows = col ? 4 : 2;
     const double top = kHeader * u, pw = double(W) / cols, ph = (H - top) / rows;
     std::string t = "Figure 2: " + (s.scene.empty() ? std::string("scene") : s.scene) +
@@ -633,6 +638,125 @@ void render_figure(const Snapshot& s, Stage stage, const FigureOptions& opt,
       }
     }
   }
+  c.finish();
+}
+
+} // namespace actspline::render
+
+namespace actspline::render {
+
+std::array<double, 4> world_bounds(const Snapshot& s) {
+  const Box b = world_box(s, FigureOptions{});
+  return {b.x0, b.y0, b.x1, b.y1};
+}
+
+void render_timelapse(const std::vector<Snapshot>& moments, Stage stage, const FigureOptions& opt,
+                      const std::string& path) {
+  if (moments.empty()) throw std::runtime_error(path + ": a time-lapse needs at least one moment");
+  const Snapshot& first = moments.front();
+  const int n = int(moments.size());
+  // One box for every moment (unless the caller fixed one), and one arrow scale.
+  FigureOptions o = opt;
+  if (!(o.world[2] > o.world[0] && o.world[3] > o.world[1])) {
+    Box b;
+    for (const auto& m : moments) {
+      const Box mb = world_box(m, FigureOptions{});
+      b.add(mb.x0, mb.y0), b.add(mb.x1, mb.y1);
+    }
+    o.world = {b.x0, b.y0, b.x1, b.y1};
+  }
+  const Box world = world_box(first, o);
+  const int W = std::max(o.width, 64);
+  const PanelMetrics m = metrics(W);
+  const int H = o.height > 0 ? std::max(o.height, 64)
+                             : int(std::lround(auto_panel_height(first, W, o) + 14 * m.u));
+  const double u = m.u;
+  Canvas c(o.format, W, H, path);
+  c.rect(0, 0, W, H);
+  c.fill(hex(0xFFFFFF), 1.0);
+  const Rect rect{0, 0, double(W), double(H) - 14 * u};
+  const View v = fit(world, plot_rect(rect, m), m.margin);
+  ArrowScale arrows;
+  double range = 0.05;
+  for (const auto& s : moments) {
+    const ArrowScale a = arrow_scale(s, m.L_max, o.decades);
+    arrows.f_max = std::max(arrows.f_max, a.f_max);
+    range = std::max(range, alpha_range(s));
+  }
+  arrows.f0 = arrows.f_max * std::pow(10.0, -o.decades);
+  arrows.L_max = m.L_max;
+
+  const std::string t =
+      "time-lapse: " + (first.scene.empty() ? std::string("scene") : first.scene) + ", " +
+      std::to_string(n) + " moments from t = " + fmt("%.3f", first.time) + " to " +
+      fmt("%.3f s", moments.back().time);
+  c.text(m.pad, 21 * u, t, 16 * u, 0.0, true);
+  c.text(W - m.pad, 21 * u, stage == Stage::Forces ? "outlines and spline forces" : "bodies",
+         12 * u, 1.0);
+
+  c.save_clip(rect.x, rect.y, rect.w, rect.h);
+  // Rest shape, as in stage d: a dashed ghost outline.
+  boundary_path(c, v, first.X0, first.boundary);
+  c.stroke(hex(0x8C8C8C), 1.0, 1.0 * u, false, 4 * u);
+  const Rgb dark = hex(0x0072B2), white = hex(0xFFFFFF);
+  // Oldest first, so that newer moments lie on top; w runs from 0 (oldest) to 1 (newest).
+  for (int k = 0; k < n; ++k) {
+    const Snapshot& s = moments[k];
+    const double w = n > 1 ? double(k) / (n - 1) : 1.0;
+    const Rgb line = mix(hex(0xC8C8C8), hex(0x1A1A1A), w);
+    if (stage != Stage::Forces) {
+      triangles_path(c, v, s.x, first.T);
+      c.fill(mix(white, dark, 0.12 + 0.55 * w), 0.45 + 0.55 * w);
+    }
+    boundary_path(c, v, s.x, first.boundary);
+    c.stroke(line, 1.0, (0.8 + 0.7 * w) * u);
+    for (const auto& sp : s.splines) {
+      if (k == n - 1) {
+        polyline(c, v, sp.p);
+        c.stroke(hex(0xFFFFFF), 1.0, 5.5 * u);
+        spline_by_alpha(c, v, sp, range, u);
+      } else {
+        for (Eigen::Index i = 0; i + 1 < sp.p.cols(); ++i) {
+          c.move_to(v.px(sp.p(0, i)), v.py(sp.p(1, i)));
+          c.line_to(v.px(sp.p(0, i + 1)), v.py(sp.p(1, i + 1)));
+          const double a = i < sp.alpha.size() ? sp.alpha[i] : 1.0;
+          c.stroke(mix(white, alpha_colour(a, range), 0.3 + 0.6 * w), 1.0, 2.2 * u);
+        }
+      }
+    }
+    if (stage == Stage::Forces) {
+      const unsigned col = [&] {
+        const Rgb r = mix(white, hex(kArrowColour), 0.25 + 0.75 * w);
+        return (unsigned(std::lround(r.r * 255)) << 16) | (unsigned(std::lround(r.g * 255)) << 8) |
+               unsigned(std::lround(r.b * 255));
+      }();
+      for (const auto& sp : s.splines) force_arrows(c, v, sp.p, sp.f, arrows, u, col);
+    }
+  }
+  c.restore();
+
+  // Legend: one swatch per moment (thinned to at most 12 labels), then the rule.
+  const double y = rect.y + rect.h - m.legend + 20 * u, x0 = m.pad + 6 * u;
+  const int label_every = std::max(1, (n + 11) / 12);
+  double x = x0;
+  for (int k = 0; k < n; ++k) {
+    const double w = n > 1 ? double(k) / (n - 1) : 1.0;
+    const bool label = k % label_every == 0 || k == n - 1;
+    if (!label) continue;
+    c.rect(x, y - 9 * u, 16 * u, 10 * u);
+    if (stage != Stage::Forces) c.fill(mix(white, dark, 0.12 + 0.55 * w), 0.45 + 0.55 * w, true);
+    c.stroke(mix(hex(0xC8C8C8), hex(0x1A1A1A), w), 1.0, 1.0 * u);
+    const std::string lab = fmt("%.2f s", moments[k].time);
+    c.text(x + 20 * u, y, lab, 10 * u);
+    x += 20 * u + c.text_width(lab, 10 * u) + 12 * u;
+    if (x > W - 120 * u) break;
+  }
+  c.text(x0, y + 22 * u,
+         "older moments fainter; dashed: rest shape; newest spline coloured by alpha (purple "
+         "contracting, grey neutral, orange extending; range 1 +- " +
+             num(range) + ")",
+         10.5 * u);
+  if (stage == Stage::Forces) arrow_scale_bar(c, x0, y + 48 * u, arrows, u);
   c.finish();
 }
 

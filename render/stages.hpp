@@ -4,7 +4,9 @@
 
 #include "render/snapshot.hpp"
 
+#include <array>
 #include <string>
+#include <vector>
 
 namespace actspline::render {
 
@@ -27,7 +29,14 @@ struct FigureOptions {
   /// Arrow lengths are log-scaled over this many decades below the largest force (see legend).
   double decades = 3;
   bool energy = true; ///< stage d: colour elements by strain-energy density
+  /// World box [x0, y0, x1, y1] the panels fit; empty (x1 <= x0): the snapshot's own (rest and
+  /// current shape). Frames of one animation share one box, so the camera stays still.
+  std::array<double, 4> world{0, 0, 0, 0};
 };
+
+/// The box [x0, y0, x1, y1] a figure of `s` fits by default: rest and current mesh, splines and
+/// control points.
+std::array<double, 4> world_bounds(const Snapshot& s);
 
 /// How arrow lengths follow forces: L(f) = L_max log10(1 + |f|/f0) / log10(1 + f_max/f0) pixels,
 /// with f0 = f_max 10^-decades. A force 10^k times smaller than the largest is still drawn with
@@ -56,6 +65,17 @@ View stage_view(const Snapshot& s, Stage stage, const FigureOptions& opt);
 /// Cairo cannot write the file.
 void render_figure(const Snapshot& s, Stage stage, const FigureOptions& opt,
                    const std::string& path);
+
+/// A time-lapse (the paper's Figure 3): the moments of one run overlaid in one panel, older ones
+/// fainter, the last drawn in full, with a legend of their times. `stage` Update draws the bodies
+/// (spline coloured by alpha), Forces their outlines and the spline forces. The mesh topology and
+/// rest shape are taken from moments.front(); later moments need only x, time and splines.
+void render_timelapse(const std::vector<Snapshot>& moments, Stage stage, const FigureOptions& opt,
+                      const std::string& path);
+
+/// How many Cairo surfaces render/ has created in this process (figures, time-lapses, charts):
+/// lets a test see that a run without outputs never drew.
+long surfaces_created();
 
 /// Colours the figures use, exposed so tests can look for them (0xRRGGBB).
 inline constexpr unsigned kArrowColour = 0x009E73; ///< Okabe-Ito bluish green

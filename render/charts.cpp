@@ -1,0 +1,178 @@
+#include "render/charts.hpp"
+
+#include "render/canvas.hpp"
+
+#include <plplot.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <stdexcept>
+
+namespace actspline::render {
+
+unsigned chart_colour(int i) {
+  static const unsigned palette[] = {0x0072B2, 0xD55E00, 0x009E73, 0xCC79A7,
+                                     0xE69F00, 0x56B4E9, 0x000000};
+  return palette[((i % 7) + 7) % 7];
+}
+
+namespace {
+
+const char* device(Format f) {
+  switch (f) {
+  case Format::Png:
+    return "pngcairo";
+  case Format::Svg:
+    return "svgcairo";
+  case Format::Pdf:
+    return "pdfcairo";
+  }
+  return "pngcairo";
+}
+
+struct Range {
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  void add(double v) { lo = std::min(lo, v), hi = std::max(hi, v); }
+  bool empty() const { return !(hi >= lo); }
+};
+
+// The drawable points of a line in plot coordinates (log10 on a log axis).
+void points(const Line& l, const ChartOptions& o, std::vector<PLFLT>& x, std::vector<PLFLT>& y) {
+  x.clear(), y.clear();
+  const size_t n = std::min(l.x.size(), l.y.size());
+  for (size_t i = 0; i < n; ++i) {
+    double a = l.x[i], b = l.y[i];
+    if (!std::isfinite(a) || !std::isfinite(b)) continue;
+    if ((o.log_x && !(a > 0)) || (o.log_y && !(b > 0))) continue;
+    x.push_back(o.log_x ? std::log10(a) : a);
+    y.push_back(o.log_y ? std::log10(b) : b);
+  }
+}
+
+// Pads a data range: 4% each side on a linear axis, a tenth of a decade on a log axis; a range
+// of one value grows around it.
+void pad(Range& r, bool log) {
+  if (r.hi - r.lo <= 1e-300 + 1e-12 * std::max(std::abs(r.lo), std::abs(r.hi))) {
+    const double d = log ? 0.5 : (r.lo == 0 ? 1.0 : 0.1 * std::abs(r.lo));
+    r.lo -= d, r.hi += d;
+    return;
+  }
+  const double d = log ? 0.1 : 0.04 * (r.hi - r.lo);
+  r.lo -= d, r.hi += d;
+}
+
+} // namespace
+
+void render_chart(const std::vector<Line>& lines, const ChartOptions& o, const std::string& path) {
+  Range rx, ry;
+  std::vector<PLFLT> x, y;
+  for (const auto& l : lines) {
+    points(l, o, x, y);
+    for (size_t i = 0; i < x.size(); ++i) rx.add(x[i]), ry.add(y[i]);
+  }
+  if (rx.empty()) throw std::runtime_error(path + ": a chart needs at least one drawable point");
+  pad(rx, o.log_x), pad(ry, o.log_y);
+  // PLplot ends the process on its own errors: make sure the file can be written first.
+  if (std::FILE* f = std::fopen(path.c_str(), "wb"))
+    std::fclose(f);
+  else
+    throw std::runtime_error(path + ": cannot write the chart");
+
+  const int W = std::max(o.width, 64), H = std::max(o.height, 64);
+  const double scale = std::clamp(std::min(W / 900.0, H / 500.0), 0.9, 3.0);
+  count_surface();
+  plsdev(device(o.format));
+  plsfnam(path.c_str());
+  const std::string geometry = std::to_string(W) + "x" + std::to_string(H);
+  plsetopt("geometry", geometry.c_str());
+  // Colour map 0: 0 background, 1 axes and text, 2 grid, 3.. one per line.
+  // Set before plinit: the background is fixed when the device starts.
+  std::vector<unsigned> colours = {0xFFFFFF, 0x222222, 0xDDDDDD};
+  int next = 0;
+  for (const auto& l : lines) colours.push_back(l.colour ? l.colour : chart_colour(next++));
+  std::vector<PLINT> r, g, b;
+  for (unsigned c : colours)
+    r.push_back((c >> 16) & 0xFF), g.push_back((c >> 8) & 0xFF), b.push_back(c & 0xFF);
+  plscmap0(r.data(), g.data(), b.data(), PLINT(colours.size()));
+  plinit();
+  pladv(0);
+  plschr(0, 0.95 * scale);
+  plvpor(0.11, 0.97, 0.28, 0.91);
+  plwind(rx.lo, rx.hi, ry.lo, ry.hi);
+  const std::string xl = std::string("g") + (o.log_x ? "l" : ""),
+                    yl = std::string("g") + (o.log_y ? "l" : "");
+  plcol0(2);
+  plwidth(0.8 * scale);
+  plbox(xl.c_str(), 0, 0, yl.c_str(), 0, 0); // grid
+  plcol0(1);
+  plwidth(1.2 * scale);
+  const std::string xa = std::string("bcnst") + (o.log_x ? "l" : ""),
+                    ya = std::string("bcnstv") + (o.log_y ? "l" : "");
+  plbox(xa.c_str(), 0, 0, ya.c_str(), 0, 0);
+  plschr(0, 1.05 * scale);
+  pllab(o.x_label.c_str(), "", o.title.c_str());
+  plmtex("l", 5.2, 0.5, 0.5, o.y_label.c_str());
+  plschr(0, 0.95 * scale);
+  const PLINT marks[] = {4000}, gaps[] = {2500}; // dashes [micrometres]
+  for (size_t i = 0; i < lines.size(); ++i) {
+    points(lines[i], o, x, y);
+    if (x.empty()) continue;
+    plcol0(3 + int(i));
+    plwidth(2.0 * scale);
+    if (lines[i].dashed)
+      plstyl(1, marks, gaps);
+    else
+      plstyl(0, nullptr, nullptr);
+    if (lines[i].line && x.size() > 1) plline(PLINT(x.size()), x.data(), y.data());
+    plstyl(0, nullptr, nullptr);
+    if (lines[i].markers) {
+      plwidth(1.5 * scale);
+      plschr(0, 1.0 * scale);
+      plstring(PLINT(x.size()), x.data(), y.data(), "\u25CF");
+    }
+  }
+  // Legend in one row below the x label.
+  std::vector<PLINT> opt, text_colours, box_colours, box_patterns, line_colours, line_styles,
+      symbol_colours, symbol_numbers;
+  std::vector<PLFLT> box_scales, box_widths, line_widths, symbol_scales;
+  std::vector<const char*> text, symbols;
+  for (size_t i = 0; i < lines.size(); ++i) {
+    if (lines[i].label.empty()) continue;
+    opt.push_back((lines[i].line ? PL_LEGEND_LINE : 0) | (lines[i].markers ? PL_LEGEND_SYMBOL : 0));
+    text_colours.push_back(1);
+    text.push_back(lines[i].label.c_str());
+    box_colours.push_back(0), box_patterns.push_back(0);
+    box_scales.push_back(1), box_widths.push_back(1);
+    line_colours.push_back(3 + int(i));
+    line_styles.push_back(lines[i].dashed ? 2 : 1);
+    line_widths.push_back(2.0 * scale);
+    symbol_colours.push_back(3 + int(i));
+    symbol_scales.push_back(1.1 * scale);
+    symbol_numbers.push_back(1);
+    symbols.push_back("\u25CF");
+  }
+  if (!opt.empty()) {
+    // At most three entries a row (two when there are four).
+    const int n = int(opt.size());
+    const int cols = n <= 3 ? n : n == 4 ? 2 : 3, rows = (n + cols - 1) / cols;
+    PLFLT lw = 0, lh = 0;
+    plwidth(1.0);
+    pllegend(&lw, &lh, PL_LEGEND_BACKGROUND, PL_POSITION_BOTTOM | PL_POSITION_OUTSIDE, 0.0, 0.19,
+             0.06, 0, 1, 1, rows, cols, PLINT(opt.size()), opt.data(), 0.8, 0.85, 1.6, 0.0,
+             text_colours.data(), text.data(), box_colours.data(), box_patterns.data(),
+             box_scales.data(), box_widths.data(), line_colours.data(), line_styles.data(),
+             line_widths.data(), symbol_colours.data(), symbol_scales.data(), symbol_numbers.data(),
+             symbols.data());
+  }
+  plend();
+}
+
+void render_loglog(std::vector<Line> lines, ChartOptions opt, const std::string& path) {
+  opt.log_x = opt.log_y = true;
+  for (auto& l : lines) l.markers = true;
+  render_chart(lines, opt, path);
+}
+
+} // namespace actspline::render
