@@ -47,30 +47,6 @@ template <class V> json vector(const V& v) {
   return a;
 }
 
-const char* scheme_name(Transfer t) {
-  switch (t) {
-  case Transfer::Barycentric:
-    return "barycentric";
-  case Transfer::Average:
-    return "average";
-  case Transfer::Consistent:
-    return "consistent";
-  }
-  return "";
-}
-
-const char* integrator_name(Integrator i) {
-  switch (i) {
-  case Integrator::SymplecticEuler:
-    return "symplectic-euler";
-  case Integrator::ImplicitEuler:
-    return "implicit-euler";
-  case Integrator::Static:
-    return "static";
-  }
-  return "";
-}
-
 // Strain of the middle half of a spline: |p_{3n/4} - p_{n/4}| over its rest value, minus 1.
 // Away from the ends, where point loads concentrate (DESIGN.md §1).
 template <int D>
@@ -140,7 +116,7 @@ template <int D> json run(const Scene<D>& scene, const std::string& file, const 
   report["dimension"] = D;
   report["vertices"] = scene.mesh->n_vertices();
   report["elements"] = scene.mesh->n_elements();
-  report["integrator"] = integrator_name(scene.spec.integrator);
+  report["integrator"] = name(scene.spec.integrator);
   report["dt"] = scene.spec.dt;
   json splines = json::array();
   for (const auto& s : sim.splines()) {
@@ -157,7 +133,7 @@ template <int D> json run(const Scene<D>& scene, const std::string& file, const 
     }
     splines.push_back({{"name", s.name},
                        {"segments", s.coef.l0.size()},
-                       {"scheme", scheme_name(s.binding.scheme)},
+                       {"scheme", name(s.binding.scheme)},
                        {"radius", s.binding.radius},
                        {"fallbacks", s.binding.fallbacks()},
                        {"snapped", s.binding.snapped()},

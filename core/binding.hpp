@@ -18,6 +18,19 @@ enum class Transfer {
   Consistent,  ///< vertices within r, volume x smooth kernel, corrected to reproduce p (B = W)
 };
 
+/// The scheme's name as scenes spell it.
+constexpr const char* name(Transfer t) {
+  switch (t) {
+  case Transfer::Barycentric:
+    return "barycentric";
+  case Transfer::Average:
+    return "average";
+  case Transfer::Consistent:
+    return "consistent";
+  }
+  return "?";
+}
+
 /// A sparse row operator with rows that sum to 1: row i lists (vertex, weight) pairs.
 /// It maps vertex fields to spline-point fields (apply) and back (apply_transpose).
 template <int D> struct RowOperator {

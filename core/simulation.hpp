@@ -29,6 +29,19 @@ enum class Integrator {
   Static,          ///< quasi-static: each step solves the equilibrium at the step's activation
 };
 
+/// The integrator's name as scenes spell it.
+constexpr const char* name(Integrator i) {
+  switch (i) {
+  case Integrator::SymplecticEuler:
+    return "symplectic-euler";
+  case Integrator::ImplicitEuler:
+    return "implicit-euler";
+  case Integrator::Static:
+    return "static";
+  }
+  return "?";
+}
+
 /// One spline as the scene gives it: its rest spline points and how it acts.
 template <int D> struct SplineSpec {
   std::string name = "spline";

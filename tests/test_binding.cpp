@@ -18,18 +18,6 @@ namespace {
 
 constexpr Transfer kSchemes[] = {Transfer::Barycentric, Transfer::Average, Transfer::Consistent};
 
-std::string name(Transfer t) {
-  switch (t) {
-  case Transfer::Barycentric:
-    return "barycentric";
-  case Transfer::Average:
-    return "average";
-  case Transfer::Consistent:
-    return "consistent";
-  }
-  return "?";
-}
-
 /// The body: [0, 1] x [-0.1, 0.1] (x [-0.1, 0.1]), 10 x 4 cells in 2D, 8 x 3 x 3 in 3D.
 template <int D> std::shared_ptr<const Mesh<D>> body() {
   return D == 2 ? test::bar<D>(1, 0.2, 0.1, 10, 4) : test::bar<D>(1, 0.2, 0.2, 8, 3);

@@ -21,30 +21,6 @@ namespace {
 
 constexpr Transfer kSchemes[] = {Transfer::Barycentric, Transfer::Average, Transfer::Consistent};
 
-std::string name(Transfer t) {
-  switch (t) {
-  case Transfer::Barycentric:
-    return "barycentric";
-  case Transfer::Average:
-    return "average";
-  case Transfer::Consistent:
-    return "consistent";
-  }
-  return "?";
-}
-
-std::string name(Integrator i) {
-  switch (i) {
-  case Integrator::SymplecticEuler:
-    return "symplectic-euler";
-  case Integrator::ImplicitEuler:
-    return "implicit-euler";
-  case Integrator::Static:
-    return "static";
-  }
-  return "?";
-}
-
 template <int D>
 SplineSpec<D> spline(const test::Points<D>& points, Transfer scheme, double radius_m, double kappa,
                      double eta, double alpha) {
