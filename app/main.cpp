@@ -51,61 +51,17 @@ template <class... T> std::string cat(const T&... parts) {
   return os.str();
 }
 
-int run_command(int argc, char** argv) {
-  using namespace actspline;
-  using namespace actspline::app;
-  std::string scene_file;
-  RunOptions opt;
+/// What `run` and `figure` share: one scene file, --out DIR, --set /ptr=value. Other options go
+/// to `extra(option, value)`, which returns false for an option it does not know; `value(what)`
+/// takes the option's argument.
+struct SceneArgs {
+  std::string scene_file, out_dir;
   std::vector<std::string> sets;
-  for (int i = 2; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto value = [&](const char* what) {
-      if (i + 1 >= argc) throw Usage(cat(a, " needs ", what));
-      return std::string(argv[++i]);
-    };
-    if (a == "--out")
-      opt.out_dir = value("a directory");
-    else if (a == "--steps") {
-      const std::string v = value("a number of steps");
-      char* end = nullptr;
-      const long n = std::strtol(v.c_str(), &end, 10);
-      if (v.empty() || *end != '\0' || n < 0)
-        throw Usage(cat("--steps must be a whole number >= 0 (got ", v, ")"));
-      opt.steps = n;
-    } else if (a == "--set")
-      sets.push_back(value("/json/pointer=value"));
-    else if (!a.empty() && a[0] == '-')
-      throw Usage(cat("unknown option ", a));
-    else if (scene_file.empty())
-      scene_file = a;
-    else
-      throw Usage(cat("only one scene file, got ", scene_file, " and ", a));
-  }
-  if (scene_file.empty()) throw Usage("run needs a scene file");
-  json j = read_json(scene_file);
-  apply_overrides(j, sets, scene_file);
-  const int dim = resolve(j, scene_file);
-  if (opt.out_dir.empty())
-    opt.out_dir = cat("out/", std::filesystem::path(scene_file).stem().string());
-  opt.progress = true;
-  opt.scene_json = &j;
-  json report;
-  if (dim == 2)
-    report = run<2>(build_scene<2>(j, scene_file), scene_file, opt);
-  else
-    report = run<3>(build_scene<3>(j, scene_file), scene_file, opt);
-  std::printf("%s: %ld steps of %g s in %.3f s; wrote %s/report.json\n", scene_file.c_str(),
-              report["steps"].get<long>(), report["dt"].get<double>(),
-              report["wall_time_s"].get<double>(), opt.out_dir.c_str());
-  return 0;
-}
+};
 
-int figure_command(int argc, char** argv) {
-  using namespace actspline;
-  using namespace actspline::app;
-  std::string scene_file;
-  FigureRequest req;
-  std::vector<std::string> sets;
+template <class Extra>
+SceneArgs parse_scene_args(int argc, char** argv, const char* command, Extra&& extra) {
+  SceneArgs args;
   for (int i = 2; i < argc; ++i) {
     const std::string a = argv[i];
     auto value = [&](const char* what) {
@@ -114,48 +70,99 @@ int figure_command(int argc, char** argv) {
     };
     try {
       if (a == "--out")
-        req.out_dir = value("a directory");
-      else if (a == "--stage")
-        req.stage = render::parse_stage(value("a, b, c, d or all"));
-      else if (a == "--format")
-        req.options.format = render::parse_format(value("png, svg or pdf"));
-      else if (a == "--time") {
-        const std::string v = value("a time in seconds");
-        char* end = nullptr;
-        const double t = std::strtod(v.c_str(), &end);
-        if (v.empty() || *end != '\0' || !(t >= 0))
-          throw Usage(cat("--time must be a number of seconds >= 0 (got ", v, ")"));
-        req.time = t;
-      } else if (a == "--size") {
-        const std::string v = value("WxH");
-        int w = 0, h = 0;
-        char tail = 0;
-        if (std::sscanf(v.c_str(), "%dx%d%c", &w, &h, &tail) != 2 || w < 64 || w > 20000 || h < 0 ||
-            h > 20000 || (h > 0 && h < 64))
-          throw Usage(cat("--size must be WxH with 64 <= W <= 20000 and H = 0 (automatic) or ",
-                          "64 <= H <= 20000 (got ", v, ")"));
-        req.options.width = w, req.options.height = h;
-      } else if (a == "--set")
-        sets.push_back(value("/json/pointer=value"));
-      else if (!a.empty() && a[0] == '-')
-        throw Usage(cat("unknown option ", a));
-      else if (scene_file.empty())
-        scene_file = a;
+        args.out_dir = value("a directory");
+      else if (a == "--set")
+        args.sets.push_back(value("/json/pointer=value"));
+      else if (!a.empty() && a[0] == '-') {
+        if (!extra(a, value)) throw Usage(cat("unknown option ", a));
+      } else if (args.scene_file.empty())
+        args.scene_file = a;
       else
-        throw Usage(cat("only one scene file, got ", scene_file, " and ", a));
+        throw Usage(cat("only one scene file, got ", args.scene_file, " and ", a));
     } catch (const std::invalid_argument& e) {
       throw Usage(e.what());
     }
   }
-  if (scene_file.empty()) throw Usage("figure needs a scene file");
-  json j = read_json(scene_file);
-  apply_overrides(j, sets, scene_file);
-  const int dim = resolve(j, scene_file);
+  if (args.scene_file.empty()) throw Usage(cat(command, " needs a scene file"));
+  if (args.out_dir.empty())
+    args.out_dir = cat("out/", std::filesystem::path(args.scene_file).stem().string());
+  return args;
+}
+
+/// The scene file with its --set overrides, validated and with every default filled in.
+actspline::app::json load_scene(const SceneArgs& args, int& dim) {
+  using namespace actspline::app;
+  json j = read_json(args.scene_file);
+  apply_overrides(j, args.sets, args.scene_file);
+  dim = resolve(j, args.scene_file);
+  return j;
+}
+
+int run_command(int argc, char** argv) {
+  using namespace actspline;
+  using namespace actspline::app;
+  RunOptions opt;
+  const SceneArgs args =
+      parse_scene_args(argc, argv, "run", [&](const std::string& a, auto& value) {
+        if (a != "--steps") return false;
+        const std::string v = value("a number of steps");
+        char* end = nullptr;
+        const long n = std::strtol(v.c_str(), &end, 10);
+        if (v.empty() || *end != '\0' || n < 0)
+          throw Usage(cat("--steps must be a whole number >= 0 (got ", v, ")"));
+        opt.steps = n;
+        return true;
+      });
+  int dim = 2;
+  json j = load_scene(args, dim);
+  opt.out_dir = args.out_dir;
+  opt.progress = true;
+  opt.scene_json = &j;
+  const std::string& file = args.scene_file;
+  const json report = dim == 2 ? run<2>(build_scene<2>(j, file), file, opt)
+                               : run<3>(build_scene<3>(j, file), file, opt);
+  std::printf("%s: %ld steps of %g s in %.3f s; wrote %s/report.json\n", file.c_str(),
+              report["steps"].get<long>(), report["dt"].get<double>(),
+              report["wall_time_s"].get<double>(), opt.out_dir.c_str());
+  return 0;
+}
+
+int figure_command(int argc, char** argv) {
+  using namespace actspline;
+  using namespace actspline::app;
+  FigureRequest req;
+  const SceneArgs args =
+      parse_scene_args(argc, argv, "figure", [&](const std::string& a, auto& value) {
+        if (a == "--stage")
+          req.stage = render::parse_stage(value("a, b, c, d or all"));
+        else if (a == "--format")
+          req.options.format = render::parse_format(value("png, svg or pdf"));
+        else if (a == "--time") {
+          const std::string v = value("a time in seconds");
+          char* end = nullptr;
+          const double t = std::strtod(v.c_str(), &end);
+          if (v.empty() || *end != '\0' || !(t >= 0))
+            throw Usage(cat("--time must be a number of seconds >= 0 (got ", v, ")"));
+          req.time = t;
+        } else if (a == "--size") {
+          const std::string v = value("WxH");
+          int w = 0, h = 0;
+          char tail = 0;
+          if (std::sscanf(v.c_str(), "%dx%d%c", &w, &h, &tail) != 2 || w < 64 || w > 20000 ||
+              h < 0 || h > 20000 || (h > 0 && h < 64))
+            throw Usage(cat("--size must be WxH with 64 <= W <= 20000 and H = 0 (automatic) or ",
+                            "64 <= H <= 20000 (got ", v, ")"));
+          req.options.width = w, req.options.height = h;
+        } else
+          return false;
+        return true;
+      });
+  int dim = 2;
+  const json j = load_scene(args, dim);
   if (dim != 2)
-    throw SceneError(scene_file, "/dimension", "figures are drawn for 2D scenes only (got 3)");
-  if (req.out_dir.empty())
-    req.out_dir = cat("out/", std::filesystem::path(scene_file).stem().string());
-  for (const auto& path : figure(j, build_scene<2>(j, scene_file), scene_file, req))
+    throw SceneError(args.scene_file, "/dimension", "figures are drawn for 2D scenes only (got 3)");
+  req.out_dir = args.out_dir;
+  for (const auto& path : figure(j, build_scene<2>(j, args.scene_file), args.scene_file, req))
     std::printf("wrote %s\n", path.c_str());
   return 0;
 }
