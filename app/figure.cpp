@@ -1,5 +1,6 @@
 #include "app/figure.hpp"
 
+#include "app/outputs.hpp"
 #include "app/scene_io.hpp"
 
 #include <cmath>
@@ -30,7 +31,8 @@ std::vector<std::string> figure(const json& j, const Scene<2>& scene, const std:
   const std::string ext = render::extension(req.options.format);
   const std::string path =
       base + (req.stage == render::Stage::All ? "fig2" : render::stage_letter(req.stage)) + ext;
-  render::render_figure(s, req.stage, req.options, path);
+  write_file_atomically(
+      path, [&](const std::string& tmp) { render::render_figure(s, req.stage, req.options, tmp); });
   written.push_back(path);
   return written;
 }

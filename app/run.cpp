@@ -12,21 +12,12 @@
 namespace actspline::app {
 
 void write_atomically(const std::string& path, const std::string& text) {
-  namespace fs = std::filesystem;
-  const fs::path p(path);
-  if (p.has_parent_path()) fs::create_directories(p.parent_path());
-  const fs::path tmp = p.string() + ".tmp" + std::to_string(::getpid());
-  {
+  write_file_atomically(path, [&](const std::string& tmp) {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     out << text;
     out.flush();
-    if (!out) {
-      std::error_code ec;
-      fs::remove(tmp, ec);
-      throw std::runtime_error(path + ": cannot write the file");
-    }
-  }
-  fs::rename(tmp, p);
+    if (!out) throw std::runtime_error(path + ": cannot write the file");
+  });
 }
 
 namespace {
