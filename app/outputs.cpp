@@ -330,6 +330,9 @@ void OutputRenderer<D>::finish(const Simulation<D>& sim, json& report, json& ski
                std::max(box[3], b[3])};
       }
       opt.world = box;
+      for (const auto& f : st.frames) // one energy colour scale for the whole animation
+        if (f.energy_density.size() > 0)
+          opt.energy_max = std::max(opt.energy_max, f.energy_density.maxCoeff());
       const render::Stage stage = render::parse_stage(o.frames.stage);
       opt.height = render::figure_size(st.frames.front(), stage, opt).second;
       std::vector<std::string> pngs;

@@ -507,7 +507,7 @@ void stage_update(Canvas& c, const Panel& P) {
   }
   const bool energy = P.opt.energy && s.energy_density.size() == s.T.cols();
   double emax = 0;
-  if (energy) emax = s.energy_density.maxCoeff();
+  if (energy) emax = P.opt.energy_max > 0 ? P.opt.energy_max : s.energy_density.maxCoeff();
   // Deformed body: per-element colour by sqrt of energy density (it spans a wide range near the
   // spline ends), or a flat fill.
   for (Eigen::Index e = 0; e < s.T.cols(); ++e) {
@@ -517,8 +517,9 @@ void stage_update(Canvas& c, const Panel& P) {
              : c.line_to(v.px(s.x(0, j)), v.py(s.x(1, j)));
     }
     c.close();
-    const Rgb col =
-        energy && emax > 0 ? viridis(std::sqrt(s.energy_density[e] / emax)) : hex(0x56B4E9);
+    const Rgb col = energy && emax > 0
+                        ? viridis(std::min(1.0, std::sqrt(s.energy_density[e] / emax)))
+                        : hex(0x56B4E9);
     // Fill and a hairline of the same colour: no seams between neighbouring triangles.
     c.fill(col, 1.0, true);
     c.stroke(col, 1.0, 0.5 * u);

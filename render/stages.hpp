@@ -29,6 +29,9 @@ struct FigureOptions {
   /// Arrow lengths are log-scaled over this many decades below the largest force (see legend).
   double decades = 3;
   bool energy = true; ///< stage d: colour elements by strain-energy density
+  /// Top of the energy colour bar [J/m^3]; 0: the snapshot's own maximum. Frames of one
+  /// animation share one value, so colours mean the same in every frame.
+  double energy_max = 0;
   /// World box [x0, y0, x1, y1] the panels fit; empty (x1 <= x0): the snapshot's own (rest and
   /// current shape). Frames of one animation share one box, so the camera stays still.
   std::array<double, 4> world{0, 0, 0, 0};
