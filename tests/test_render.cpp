@@ -5,6 +5,8 @@
 #include "app/scene_io.hpp"
 #include "render/stages.hpp"
 
+#include "tests/png_image.hpp"
+
 #include <doctest/doctest.h>
 
 #include <cairo.h>
@@ -55,29 +57,8 @@ struct Run {
   render::Snapshot snap() const { return app::figure_snapshot(sim, j, kBar, "bar"); }
 };
 
-struct Image {
-  cairo_surface_t* s = nullptr;
-  explicit Image(const std::string& path) : s(cairo_image_surface_create_from_png(path.c_str())) {}
-  ~Image() { cairo_surface_destroy(s); }
-  Image(const Image&) = delete;
-  bool ok() const { return cairo_surface_status(s) == CAIRO_STATUS_SUCCESS; }
-  int width() const { return cairo_image_surface_get_width(s); }
-  int height() const { return cairo_image_surface_get_height(s); }
-  /// 0xRRGGBB of pixel (x, y) (the figures are opaque: premultiplication is the identity).
-  unsigned at(int x, int y) const {
-    const unsigned char* row =
-        cairo_image_surface_get_data(s) + y * cairo_image_surface_get_stride(s);
-    std::uint32_t p;
-    std::memcpy(&p, row + 4 * x, 4);
-    return p & 0xFFFFFF;
-  }
-};
-
-bool near(unsigned a, unsigned b, int tol) {
-  for (int sh = 0; sh <= 16; sh += 8)
-    if (std::abs(int((a >> sh) & 0xFF) - int((b >> sh) & 0xFF)) > tol) return false;
-  return true;
-}
+using test::Image;
+using test::near;
 
 // True if some pixel within `r` pixels of (x, y) is within `tol` of colour c.
 bool colour_near(const Image& im, double x, double y, int r, unsigned c, int tol) {

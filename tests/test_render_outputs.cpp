@@ -6,6 +6,8 @@
 #include "render/charts.hpp"
 #include "render/stages.hpp"
 
+#include "tests/png_image.hpp"
+
 #include <doctest/doctest.h>
 
 #include <cairo.h>
@@ -78,29 +80,8 @@ std::set<std::string> files_under(const fs::path& dir) {
   return out;
 }
 
-struct Image {
-  cairo_surface_t* s = nullptr;
-  explicit Image(const fs::path& p) : s(cairo_image_surface_create_from_png(p.c_str())) {}
-  ~Image() { cairo_surface_destroy(s); }
-  Image(const Image&) = delete;
-  bool ok() const { return cairo_surface_status(s) == CAIRO_STATUS_SUCCESS; }
-  int width() const { return cairo_image_surface_get_width(s); }
-  int height() const { return cairo_image_surface_get_height(s); }
-  unsigned at(int x, int y) const {
-    cairo_surface_flush(s);
-    const unsigned char* row =
-        cairo_image_surface_get_data(s) + y * cairo_image_surface_get_stride(s);
-    std::uint32_t p;
-    std::memcpy(&p, row + 4 * x, 4);
-    return p & 0xFFFFFF;
-  }
-};
-
-bool near(unsigned a, unsigned b, int tol) {
-  for (int sh = 0; sh <= 16; sh += 8)
-    if (std::abs(int((a >> sh) & 0xFF) - int((b >> sh) & 0xFF)) > tol) return false;
-  return true;
-}
+using test::Image;
+using test::near;
 
 int count_occurrences(const std::string& text, const std::string& what) {
   int n = 0;
