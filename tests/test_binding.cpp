@@ -73,7 +73,7 @@ TEST_CASE_TEMPLATE("every scheme: B x0 = p0, rows of B and W sum to 1, neighbour
   const test::Points<D> P = curve<D>();
   for (Transfer scheme : kSchemes)
     for (double radius : {1.5, 2.5}) {
-      CAPTURE(name(scheme));
+      CAPTURE(std::string(name(scheme)));
       CAPTURE(radius);
       BindOptions opt;
       opt.scheme = scheme;
@@ -170,7 +170,7 @@ TEST_CASE_TEMPLATE("a point outside the mesh: exact error, or snapped onto the m
   P(0, 2) = 1.5;
   const std::string where = D == 2 ? "(1.5 0.5)" : "(1.5 0.5 0.5)";
   for (Transfer scheme : kSchemes) {
-    CAPTURE(name(scheme));
+    CAPTURE(std::string(name(scheme)));
     BindOptions opt;
     opt.scheme = scheme;
     const std::string want = "tendon: spline point 2 at " + where +
@@ -216,7 +216,7 @@ TEST_CASE_TEMPLATE("a radius that catches fewer than D+1 vertices falls back to 
   const SpatialGrid<D> grid(*mesh);
   const test::Points<D> P = curve<D>();
   for (Transfer scheme : {Transfer::Average, Transfer::Consistent}) {
-    CAPTURE(name(scheme));
+    CAPTURE(std::string(name(scheme)));
     BindOptions opt;
     opt.scheme = scheme;
     opt.radius = 0.2; // a fifth of an edge: at most one vertex in any ball
@@ -266,7 +266,7 @@ TEST_CASE_TEMPLATE("transfer W^T f preserves total force, and with B = W also mo
   const test::Points<D> f = test::random_field<D>(P.cols(), 7, 10.0);
   const test::Points<D> v = test::random_field<D>(mesh->n_vertices(), 8, 1.0);
   for (Transfer scheme : kSchemes) {
-    CAPTURE(name(scheme));
+    CAPTURE(std::string(name(scheme)));
     BindOptions opt;
     opt.scheme = scheme;
     const Binding<D> b = bind(*mesh, grid, P, opt, "curve");

@@ -94,14 +94,14 @@ TEST_CASE_TEMPLATE("free body with an active spline: linear momentum stays zero"
   const auto mesh = free_bar<D>();
   for (Integrator integrator : {Integrator::SymplecticEuler, Integrator::ImplicitEuler})
     for (Transfer scheme : kSchemes) {
-      CAPTURE(name(integrator));
-      CAPTURE(name(scheme));
+      CAPTURE(std::string(name(integrator)));
+      CAPTURE(std::string(name(scheme)));
       Simulation<D> sim(mesh, free_spec<D>(scheme, integrator));
       REQUIRE(sim.splines()[0].binding.fallbacks() == 0);
       const Drift<D> d = run_and_track(sim, integrator == Integrator::SymplecticEuler ? 300 : 60);
       const double m = total_mass(sim);
-      MESSAGE(name(integrator), " ", name(scheme), ": max |p| / (m v) = ", d.p / (m * d.speed),
-              ", typical speed ", d.speed, " m/s");
+      MESSAGE(std::string(name(integrator)), " ", std::string(name(scheme)),
+              ": max |p| / (m v) = ", d.p / (m * d.speed), ", typical speed ", d.speed, " m/s");
       REQUIRE(d.speed > 1e-3); // the spline did move the body
       // Round-off bound: |p| <= 1e-10 m v, v = max over the run of sqrt(2 KE / m).
       CHECK(d.p <= 1e-10 * m * d.speed);
@@ -114,11 +114,11 @@ TEST_CASE_TEMPLATE("free body, symplectic Euler: angular momentum stays zero wit
   const auto mesh = free_bar<D>();
   const double R = mesh->rest().colwise().norm().maxCoeff(); // lever arm about the origin
   for (Transfer scheme : kSchemes) {
-    CAPTURE(name(scheme));
+    CAPTURE(std::string(name(scheme)));
     Simulation<D> sim(mesh, free_spec<D>(scheme, Integrator::SymplecticEuler));
     const Drift<D> d = run_and_track(sim, 300);
     const double m = total_mass(sim), ref = m * d.speed * R;
-    MESSAGE(name(scheme), ": max |L| / (m v R) = ", d.L / ref);
+    MESSAGE(std::string(name(scheme)), ": max |L| / (m v R) = ", d.L / ref);
     REQUIRE(d.speed > 1e-3);
     if (scheme == Transfer::Average) {
       // W != B: forces are applied at the neighbourhood centroids, not at the spline points,
@@ -169,12 +169,12 @@ TEST_CASE("contracted free bar (2D): middle-half strain matches the 1D balance")
   REQUIRE(want == doctest::Approx(-0.05));
   for (Transfer scheme : {Transfer::Barycentric, Transfer::Consistent})
     for (auto [nx, ny] : {std::pair{40, 4}, {80, 8}}) {
-      CAPTURE(name(scheme));
+      CAPTURE(std::string(name(scheme)));
       CAPTURE(nx);
       int fb = 0;
       const double eps = middle_strain<2>(nx, ny, scheme, 0.03, 40, fb);
-      MESSAGE("2D ", name(scheme), " ", nx, "x", ny, ": middle-half strain ", eps, " (",
-              100 * (eps / want - 1), "% off)");
+      MESSAGE("2D ", std::string(name(scheme)), " ", nx, "x", ny, ": middle-half strain ", eps,
+              " (", 100 * (eps / want - 1), "% off)");
       CHECK(fb == 0);
       CHECK(std::abs(eps / want - 1) <= 0.005);
     }
@@ -185,14 +185,14 @@ TEST_CASE("contracted free bar (3D box): middle-half strain matches the 1D balan
   const double want = -0.05;
   for (Transfer scheme : {Transfer::Barycentric, Transfer::Consistent})
     for (auto [nx, ny] : {std::pair{20, 2}, {24, 3}}) {
-      CAPTURE(name(scheme));
+      CAPTURE(std::string(name(scheme)));
       CAPTURE(nx);
       int fb = 0;
       // Radius 0.06: the box's cells are 0.05 and 0.042 long, so a ball of radius 0.03 around
       // the axis catches one plane of vertices at most (coplanar: a consistent fit is singular).
       const double eps = middle_strain<3>(nx, ny, scheme, 0.06, 40, fb);
-      MESSAGE("3D ", name(scheme), " ", nx, "x", ny, "x", ny, ": middle-half strain ", eps, " (",
-              100 * (eps / want - 1), "% off)");
+      MESSAGE("3D ", std::string(name(scheme)), " ", nx, "x", ny, "x", ny, ": middle-half strain ",
+              eps, " (", 100 * (eps / want - 1), "% off)");
       CHECK(fb == 0);
       CHECK(std::abs(eps / want - 1) <= 0.005);
     }
@@ -311,7 +311,7 @@ TEST_CASE_TEMPLATE("pinned vertices do not move, and gravity bends a cantilever 
   base.gravity[1] = -9.81;
   for (Integrator integrator :
        {Integrator::SymplecticEuler, Integrator::ImplicitEuler, Integrator::Static}) {
-    CAPTURE(name(integrator));
+    CAPTURE(std::string(name(integrator)));
     SimulationSpec<D> spec = base;
     spec.integrator = integrator;
     spec.dt = integrator == Integrator::SymplecticEuler ? 1e-5 : 1e-3;
