@@ -50,10 +50,11 @@ list(REMOVE_ITEM ACTSPLINE_APP_SOURCES ${CMAKE_SOURCE_DIR}/app/main.cpp)
 add_library(actspline_app STATIC ${ACTSPLINE_APP_SOURCES})
 target_link_libraries(actspline_app PUBLIC actspline_src2d actspline_src3d actspline_render
                                            nlohmann_json::nlohmann_json)
-add_executable(actspline ${CMAKE_SOURCE_DIR}/app/main.cpp)
-target_link_libraries(actspline PRIVATE actspline_app)
-
+# bench: the benchmark suites behind `actspline bench` (bench/bench.hpp).
 add_subdirectory(bench)
+add_executable(actspline ${CMAKE_SOURCE_DIR}/app/main.cpp)
+target_link_libraries(actspline PRIVATE actspline_app actspline_bench)
+target_compile_definitions(actspline PRIVATE ACTSPLINE_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
 include(CTest)
 if(BUILD_TESTING)

@@ -5,6 +5,7 @@
 //                   [--size WxH] [--out DIR] [--set /json/pointer=value ...]
 //   actspline params            every scene parameter with default, unit and range (Markdown)
 #include "app/figure.hpp"
+#include "bench/bench.hpp"
 #include "app/run.hpp"
 #include "app/scene_io.hpp"
 #include "app/scene_schema.hpp"
@@ -23,6 +24,7 @@ constexpr const char* kUsage =
     "usage: actspline run SCENE.json [--out DIR] [--steps N] [--set /json/pointer=value ...]\n"
     "       actspline figure SCENE.json [--stage a|b|c|d|all] [--time T] [--format png|svg|pdf]\n"
     "                        [--size WxH] [--out DIR] [--set /json/pointer=value ...]\n"
+    "       actspline bench [--quick] [--only SUITE[,SUITE]] [--list] [--out DIR]\n"
     "       actspline params\n"
     "\n"
     "run     runs a scene and writes DIR/report.json and DIR/state.json (DIR defaults to\n"
@@ -35,6 +37,10 @@ constexpr const char* kUsage =
     "        Figure 2: a binding, b spline forces, c transfer, d update, all (four panels,\n"
     "        the default); PNG by default, --size 1600x0 sets the width (0: height from\n"
     "        the body's shape); writes DIR/<scene>-<stage>.<ext> (DIR defaults to out/<scene>).\n"
+    "bench   runs the benchmark suites (run time against error, stage timing, stability,\n"
+    "        savings of skipped work, ...) and writes DIR/<suite>.json, charts and\n"
+    "        DIR/bench.json (DIR defaults to out/bench); --quick is a reduced sweep that\n"
+    "        checks the output's shape; --list names the suites.\n"
     "params  prints every scene parameter with its default, unit and allowed range.\n"
     "\n"
     "exit status: 0 ok, 1 I/O error, 2 bad input, 3 the run went numerically wrong\n";
@@ -167,6 +173,40 @@ int figure_command(int argc, char** argv) {
   return 0;
 }
 
+int bench_command(int argc, char** argv) {
+  actspline::bench::Options opt;
+  opt.source_dir = ACTSPLINE_SOURCE_DIR;
+  opt.progress = true;
+  std::vector<std::string> only;
+  for (int i = 2; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto value = [&](const char* what) {
+      if (i + 1 >= argc) throw Usage(cat(a, " needs ", what));
+      return std::string(argv[++i]);
+    };
+    if (a == "--quick")
+      opt.quick = true;
+    else if (a == "--out")
+      opt.out_dir = value("a directory");
+    else if (a == "--source")
+      opt.source_dir = value("the repository root");
+    else if (a == "--only") {
+      std::stringstream ss(value("suite names separated by commas"));
+      for (std::string name; std::getline(ss, name, ',');)
+        if (!name.empty()) only.push_back(name);
+    } else if (a == "--list") {
+      for (const auto& s : actspline::bench::suites())
+        std::printf("%-12s %s\n", s.name.c_str(), s.what.c_str());
+      return 0;
+    } else
+      throw Usage(cat("unknown option ", a));
+  }
+  const auto summary = actspline::bench::run_suites(opt, only);
+  std::printf("bench: %zu suite(s) in %.1f s; wrote %s/bench.json\n", summary["suites"].size(),
+              summary["wall_time_s"].get<double>(), opt.out_dir.c_str());
+  return 0;
+}
+
 } // namespace
 
 int main(int argc, char** argv) {
@@ -175,6 +215,7 @@ int main(int argc, char** argv) {
     const std::string cmd = argv[1];
     if (cmd == "run") return run_command(argc, argv);
     if (cmd == "figure") return figure_command(argc, argv);
+    if (cmd == "bench") return bench_command(argc, argv);
     if (cmd == "params") {
       std::cout << actspline::app::document(actspline::app::scene_schema());
       return 0;

@@ -1,7 +1,5 @@
+# The benchmark suites, linked into `actspline bench` (an object library, so that every suite's
+# self-registration is linked in).
 file(GLOB ACTSPLINE_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
-foreach(src ${ACTSPLINE_BENCH_SOURCES})
-  get_filename_component(name ${src} NAME_WE)
-  add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE actspline_app)
-  target_compile_definitions(${name} PRIVATE ACTSPLINE_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-endforeach()
+add_library(actspline_bench OBJECT ${ACTSPLINE_BENCH_SOURCES})
+target_link_libraries(actspline_bench PUBLIC actspline_app)

@@ -21,6 +21,9 @@ void Activation::evaluate(double t, const Eigen::VectorXd& s_mid, Eigen::VectorX
   case Kind::Constant:
     broadcast(alpha, n, out);
     return;
+  case Kind::External:
+    if (out.size() != n) broadcast(alpha, n, out); // otherwise: what the controller set
+    return;
   case Kind::Keyframes: {
     if (t <= keys.front().time) return broadcast(keys.front().alpha, n, out);
     if (t >= keys.back().time) return broadcast(keys.back().alpha, n, out);
@@ -48,6 +51,7 @@ void Activation::evaluate(double t, const Eigen::VectorXd& s_mid, Eigen::VectorX
 bool Activation::constant_in_time() const {
   switch (kind) {
   case Kind::Constant:
+  case Kind::External:
     return true;
   case Kind::Keyframes:
     return keys.size() == 1;

@@ -13,6 +13,7 @@ struct Activation {
     Keyframes, ///< alpha piecewise linear in time between keys, held before the first/after the
                ///< last
     Wave,      ///< travelling wave alpha = 1 - A max(0, sin(2 pi (s / lambda - f t) + phase))
+    External,  ///< set from outside between steps (Simulation::set_alpha: a controller)
   };
   Kind kind = Kind::Constant;
   /// Constant alpha: one value for every segment, or one per segment.
@@ -29,7 +30,7 @@ struct Activation {
 
   /// alpha_i at time t for segments whose mid-points lie at arc lengths s_mid (size n).
   void evaluate(double t, const Eigen::VectorXd& s_mid, Eigen::VectorXd& out) const;
-  /// True if alpha never changes during the run.
+  /// True if evaluate() never changes alpha during the run (External: the caller changes it).
   bool constant_in_time() const;
 };
 

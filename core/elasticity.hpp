@@ -63,9 +63,12 @@ public:
 
   const Mesh<D>& mesh() const { return *mesh_; }
 
-private:
+  /// F = X_e G^T of element e at X.
   typename S::Mat deformation_gradient(int e, const Points& X) const;
+  /// The rotation closest to F (polar factor; inversion-safe when det F <= 0).
   typename S::Mat rotation(const typename S::Mat& F) const;
+
+private:
 
   const Mesh<D>* mesh_;
   ElasticModel model_;

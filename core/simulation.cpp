@@ -97,6 +97,7 @@ Simulation<D>::Simulation(std::shared_ptr<const Mesh<D>> mesh, SimulationSpec<D>
           st.coef.c = ss.eta * l0.cwiseInverse();
         }
         st.damped = st.coef.c.maxCoeff() > 0;
+        st.off_when_inactive = ss.inactive == SplineSpec<D>::Inactive::Off;
         st.activation = ss.activation;
         auto check_size = [&](const Eigen::VectorXd& a, const char* what) {
           if (a.size() != 1 && a.size() != n)
@@ -129,12 +130,49 @@ Simulation<D>::Simulation(std::shared_ptr<const Mesh<D>> mesh, SimulationSpec<D>
       (spec_.integrator == Integrator::ImplicitEuler && spec_.implicit_splines);
   for (const auto& s : splines_)
     use_lu_ = use_lu_ || (splines_in_matrix && !s.binding.same_operator);
+
+  // Energy guard: the scale of what this scene can supply (see SimulationSpec::energy_limit).
+  const double size = (mesh_->upper() - mesh_->lower()).norm();
+  work_scale_ = (loads_ + gravity_force_).colwise().norm().sum() * size;
+  energy0_ = spline_energy();
+  x_checked_ = x_;
+  v_checked_ = v_;
+}
+
+template <int D> void Simulation<D>::set_alpha(int s, const Eigen::VectorXd& alpha) {
+  if (s < 0 || s >= int(splines_.size()))
+    throw Error("set_alpha: spline " + std::to_string(s) + " does not exist");
+  auto& sp = splines_[s];
+  const Eigen::Index n = sp.coef.l0.size();
+  if (alpha.size() != 1 && alpha.size() != n)
+    throw SplineError(s, sp.name + ": alpha has " + std::to_string(alpha.size()) +
+                             " values; give 1 or one per segment (" + std::to_string(n) + ")");
+  if (!alpha.allFinite() || alpha.minCoeff() <= 0)
+    throw SplineError(s, sp.name + ": alpha must be finite and > 0");
+  sp.activation.kind = Activation::Kind::External;
+  if (alpha.size() == 1)
+    sp.alpha.setConstant(n, alpha[0]);
+  else
+    sp.alpha = alpha;
+}
+
+template <int D> void Simulation<D>::add_force_field(std::shared_ptr<ForceField<D>> field) {
+  if (!field) throw Error("add_force_field: null field");
+  fields_.push_back(std::move(field));
+  field_K_.assign(x_.cols(), S::Mat::Zero());
+  field_C_.assign(x_.cols(), S::Mat::Zero());
+}
+
+template <int D>
+typename ForceField<D>::StepInfo Simulation<D>::step_info(bool implicit) const {
+  return {*mesh_, elastic_, t_, spec_.dt, implicit};
 }
 
 template <int D> void Simulation<D>::set_state(const Points& x, const Points& v) {
   if (x.cols() != x_.cols() || v.cols() != v_.cols()) throw Error("set_state: wrong size");
   x_ = x;
   v_ = v;
+  x_checked_ = x_, v_checked_ = v_, t_checked_ = t_, steps_checked_ = steps_;
   factor_valid_ = factor_valid_ && elastic_.is_linear();
 }
 
@@ -144,6 +182,12 @@ void Simulation<D>::compute_spline_forces(const Points& x, const Points& v, doub
     if (!s.activation.constant_in_time()) {
       ACTSPLINE_STAGE(kActivation);
       s.activation.evaluate(t, s.s_mid, s.alpha);
+    }
+    // DESIGN.md §3: a relaxed muscle (alpha = 1, no damping) declared `off` costs nothing.
+    s.active = !(s.off_when_inactive && !s.damped && (s.alpha.array() == 1.0).all());
+    if (!s.active) {
+      s.f.setZero(D, s.coef.l0.size() + 1);
+      continue;
     }
     {
       ACTSPLINE_STAGE(kSplineForces);
@@ -163,6 +207,10 @@ void Simulation<D>::total_force(const Points& x, const Points& v, double t, Poin
   F = loads_;
   if (spec_.gravity.squaredNorm() > 0) F += gravity_force_;
   compute_spline_forces(x, v, t, F);
+  if (!fields_.empty()) {
+    ACTSPLINE_STAGE(kExternal);
+    for (const auto& f : fields_) f->add_forces(x, v, F);
+  }
   elastic_.add_forces(x, F);
   if (damping_) {
     const auto& m = spec_.material;
@@ -223,6 +271,7 @@ void Simulation<D>::add_spline_stiffness_product(const Points& x, const Points& 
   // F -= scale L^T H R v, with (L, R) the operators of the matrix's spline term.
   Points p, pv, q;
   for (const auto& s : splines_) {
+    if (!s.active) continue;
     const auto& [L, R] = jacobian_operators(s);
     s.binding.B.apply(x, p);
     R.apply(v, pv);
@@ -241,7 +290,8 @@ void Simulation<D>::add_spline_stiffness_product(const Points& x, const Points& 
 
 template <int D>
 void Simulation<D>::assemble(const Points& x, double mass_scale, double elastic_scale,
-                             double spline_k, double spline_c, bool with_splines) {
+                             double spline_k, double spline_c, bool with_splines,
+                             double field_k, double field_c) {
   if (!A_) build_spline_slots();
   A_->set_zero();
   for (int e = 0; e < mesh_->n_elements(); ++e)
@@ -253,6 +303,7 @@ void Simulation<D>::assemble(const Points& x, double mass_scale, double elastic_
     Points p;
     for (size_t si = 0; si < splines_.size(); ++si) {
       const auto& s = splines_[si];
+      if (!s.active) continue;
       const auto& sl = spline_slots_[si];
       s.binding.B.apply(x, p); // the segment geometry is always that of the true spline
       for (int i = 0; i + 1 < int(p.cols()); ++i) {
@@ -274,7 +325,18 @@ void Simulation<D>::assemble(const Points& x, double mass_scale, double elastic_
       }
     }
   }
+  if (field_jacobians_)
+    for (int j = 0; j < int(x.cols()); ++j) {
+      if (field_k != 0) A_->add_vertex_block(j, field_K_[j], field_k);
+      if (field_c != 0) A_->add_vertex_block(j, field_C_[j], field_c);
+    }
   A_->eliminate(fixed_dof_);
+}
+
+template <int D>
+void Simulation<D>::add_field_stiffness_product(const Points& v, double scale, Points& F) const {
+  if (!field_jacobians_) return;
+  for (int j = 0; j < int(v.cols()); ++j) F.col(j) -= scale * (field_K_[j] * v.col(j));
 }
 
 template <int D> void Simulation<D>::factorize() {
@@ -331,18 +393,25 @@ template <int D> void Simulation<D>::step_implicit() {
   const auto& m = spec_.material;
   // (M + h C + h^2 K) dv = h (f - h K v), with C = a_M M + b_K K.
   const double mass_scale = 1 + h * m.rayleigh_mass, stiff_scale = h * m.rayleigh_stiffness + h * h;
-  const bool with_splines = spec_.implicit_splines && !splines_.empty();
+  bool any_active = false;
+  for (const auto& s : splines_) any_active = any_active || s.active;
+  const bool with_splines = spec_.implicit_splines && any_active;
   auto update_matrix = [&](const Points& x) {
-    if (elastic_.is_linear() && !with_splines && factor_valid_ && factor_dt_ == h) return; // reuse
-    assemble(x, mass_scale, stiff_scale, h * h, h, with_splines);
+    // The matrix M + h C + h^2 K of a linear material at a fixed dt never changes: reuse its
+    // factor while nothing else (spline springs, force-field blocks) entered it.
+    const bool plain = elastic_.is_linear() && !with_splines && !field_jacobians_;
+    if (plain && factor_valid_ && factor_plain_ && factor_dt_ == h) return;
+    assemble(x, mass_scale, stiff_scale, h * h, h, with_splines, h * h, h);
     factorize();
     factor_dt_ = h;
+    factor_plain_ = plain;
   };
   Points F, rhs, dv;
   total_force(x_, v_, t1, F);
   rhs = F;
   elastic_.add_stiffness_product(x_, v_, h, rhs); // f - h K v, K the same stiffness as in A:
   if (with_splines) add_spline_stiffness_product(x_, v_, h, rhs); // elastic + spline springs
+  add_field_stiffness_product(v_, h, rhs);                         // + force-field blocks
   update_matrix(x_);
   flatten_solve(h * rhs, dv);
   Points v1 = v_ + dv;
@@ -388,7 +457,7 @@ template <int D> void Simulation<D>::step_static() {
     if (spec_.gravity.squaredNorm() > 0) applied += gravity_force_;
     const double ref = applied.norm() + 1e-12 * mesh_->mean_edge_length() * spec_.material.youngs;
     if (r <= spec_.newton_tolerance * ref) break;
-    assemble(x_, mu, 1.0, 1.0, 0.0, true);
+    assemble(x_, mu, 1.0, 1.0, 0.0, true, 1.0, 0.0);
     factorize();
     flatten_solve(F, dx);
     ++timing_.newton_iterations;
@@ -416,9 +485,16 @@ template <int D> void Simulation<D>::check(const char* stage, const Points& x_go
   os << "step " << steps_ + 1 << " (t = " << t_ + spec_.dt << " s): stage " << stage
      << (finite ? " moved a vertex more than 100 body sizes (diverging)"
                 : " produced a non-finite state");
-  // Name the worst element (of the diverged state if it is finite, else of the last good one)
-  // and the most strained segment: where to look first.
-  const auto [e, det] = elastic_.worst_element(finite ? x_ : x_good);
+  fail(os.str(), finite ? x_ : x_good);
+}
+
+template <int D>
+void Simulation<D>::fail(const std::string& what, const Points& x_diag) const {
+  // Name the worst element (of the bad state if it is finite, else of the last good one) and
+  // the most strained segment: where to look first.
+  std::ostringstream os;
+  os << what;
+  const auto [e, det] = elastic_.worst_element(x_diag);
   os << "; smallest det F " << det << " in element " << e;
   double worst = 0;
   std::string where;
@@ -435,7 +511,20 @@ template <int D> void Simulation<D>::check(const char* stage, const Points& x_go
 
 template <int D> void Simulation<D>::step() {
   const Points x_good = x_, v_good = v_;
+  const bool implicit = spec_.integrator != Integrator::SymplecticEuler;
   try {
+    if (!fields_.empty()) {
+      ACTSPLINE_STAGE(kExternal);
+      const auto info = step_info(implicit);
+      for (const auto& f : fields_) f->begin_step(info, x_, v_);
+      field_jacobians_ = false;
+      if (implicit) {
+        std::fill(field_K_.begin(), field_K_.end(), S::Mat::Zero());
+        std::fill(field_C_.begin(), field_C_.end(), S::Mat::Zero());
+        for (const auto& f : fields_)
+          field_jacobians_ = f->add_vertex_jacobians(x_, v_, field_K_, field_C_) || field_jacobians_;
+      }
+    }
     switch (spec_.integrator) {
     case Integrator::SymplecticEuler:
       step_symplectic();
@@ -447,8 +536,15 @@ template <int D> void Simulation<D>::step() {
       step_static();
       break;
     }
-    ACTSPLINE_STAGE(kGuard);
-    check("integrate", x_good);
+    {
+      ACTSPLINE_STAGE(kGuard);
+      check("integrate", x_good);
+    }
+    if (!fields_.empty()) {
+      ACTSPLINE_STAGE(kExternal);
+      const auto info = step_info(implicit);
+      for (const auto& f : fields_) f->end_step(info, x_good, v_good, x_, v_);
+    }
   } catch (const NumericalError&) {
     x_ = x_good;
     v_ = v_good;
@@ -456,6 +552,41 @@ template <int D> void Simulation<D>::step() {
   }
   t_ += spec_.dt;
   ++steps_;
+  for (auto& s : splines_) s.inactive_steps += !s.active;
+  if (spec_.energy_limit >= 0 && spec_.guard_every > 0 && steps_ % spec_.guard_every == 0) {
+    ACTSPLINE_STAGE(kGuard);
+    check_energy();
+  }
+}
+
+template <int D> double Simulation<D>::energy_limit() const {
+  if (spec_.energy_limit > 0) return spec_.energy_limit;
+  return 1e3 * (energy0_ + capacity_max_ + work_scale_) + 1e-300;
+}
+
+template <int D> void Simulation<D>::check_energy() {
+  // What the splines can store at their current activation: the most work they can do on a
+  // body that starts at rest. The bound follows the largest activation seen so far.
+  double capacity = 0;
+  for (const auto& s : splines_)
+    if (s.active)
+      capacity += 0.5 * (s.coef.k.array() * ((1 - s.alpha.array()) * s.coef.l0.array()).square())
+                            .sum();
+  capacity_max_ = std::max(capacity_max_, capacity);
+  ++timing_.guard_checks;
+  const double E = kinetic_energy() + elastic_energy() + spline_energy();
+  const double limit = energy_limit();
+  if (std::isfinite(E) && E <= limit) {
+    x_checked_ = x_, v_checked_ = v_, t_checked_ = t_, steps_checked_ = steps_;
+    return;
+  }
+  std::ostringstream os;
+  os << "step " << steps_ << " (t = " << t_ << " s): stage guard: energy " << E
+     << " J exceeds the bound " << limit << " J (growing without a source)";
+  const Points x_bad = x_;
+  // Keep the last state that passed the guard: that is what a failed run writes to disk.
+  x_ = x_checked_, v_ = v_checked_, t_ = t_checked_, steps_ = steps_checked_;
+  fail(os.str(), x_bad.allFinite() ? x_bad : x_);
 }
 
 template <int D> typename Simulation<D>::Points Simulation<D>::spline_points(int s) const {
@@ -523,18 +654,27 @@ template <int D> std::vector<std::pair<std::string, std::string>> Simulation<D>:
     s.emplace_back("spline_forces", "the scene has no splines");
     s.emplace_back("transfer", "the scene has no splines");
   }
-  bool any_varying = false, any_damped = false;
+  bool any_varying = false, any_damped = false, any_external = false;
   for (const auto& sp : splines_) {
     any_varying = any_varying || !sp.activation.constant_in_time();
     any_damped = any_damped || sp.damped;
+    any_external = any_external || sp.activation.kind == Activation::Kind::External;
   }
-  if (!splines_.empty() && !any_varying)
+  if (!splines_.empty() && !any_varying && !any_external)
     s.emplace_back("activation", "alpha is constant in time: evaluated once at bind time");
+  for (const auto& sp : splines_)
+    if (sp.inactive_steps > 0) {
+      std::ostringstream os;
+      os << "spline " << sp.name << " was inactive (alpha = 1, off when inactive) in "
+         << sp.inactive_steps << " of " << steps_ << " steps: no forces, transfer or matrix work";
+      s.emplace_back("inactive_spline", os.str());
+    }
   if (!splines_.empty() && !any_damped)
     s.emplace_back("spline_damping",
                    "eta = 0 for every spline: spline-point velocities not computed");
   if (!damping_) s.emplace_back("rayleigh_damping", "a_M = b_K = 0");
   if (!has_external_) s.emplace_back("external_forces", "no gravity and no loads");
+  if (fields_.empty()) s.emplace_back("force_fields", "no ground friction and no contact");
   if (spec_.integrator == Integrator::ImplicitEuler && elastic_.is_linear() &&
       (splines_.empty() || !spec_.implicit_splines)) {
     std::ostringstream os;

@@ -8,6 +8,7 @@
 #include "core/activation.hpp"
 #include "core/binding.hpp"
 #include "core/elasticity.hpp"
+#include "core/force_field.hpp"
 #include "core/spline.hpp"
 #include "core/spline_forces.hpp"
 #include "core/system_matrix.hpp"
@@ -54,6 +55,10 @@ template <int D> struct SplineSpec {
   double k = 0;        ///< [N/m], when raw
   double c = 0;        ///< [N s/m], when raw
   Activation activation;
+  /// What an inactive spline does (alpha = 1 on every segment and eta = 0, this step). `Spring`
+  /// is eq. 4 as written: the spring still resists length changes. `Off`: a relaxed muscle that
+  /// exerts no force; its force, transfer and matrix work is skipped for that step.
+  enum class Inactive { Spring, Off } inactive = Inactive::Spring;
 };
 
 template <int D> struct SimulationSpec {
@@ -77,12 +82,26 @@ template <int D> struct SimulationSpec {
   /// stay exact), so Newton converges linearly instead of quadratically where W != E.
   /// Applies to implicit Euler; static solves always use the exact Jacobian.
   enum class SplineJacobian { Exact, Local } spline_jacobian = SplineJacobian::Local;
+  /// Energy guard: the run stops when kinetic + elastic + spline energy exceeds this bound [J].
+  /// 0: automatic, 1000 x (initial energy + the most the splines can store at their activation,
+  /// sum k_i/2 ((1 - alpha_i) l0_i)^2, + the work of loads and gravity over one body size).
+  /// < 0: off. Checked every `guard_every` steps.
+  double energy_limit = 0;
+  int guard_every = 10;
 };
 
 /// Names of the timed stages, in the order they run.
-enum Stage { kActivation, kSplineForces, kTransfer, kIntegrate, kGuard, kStageCount };
+enum Stage {
+  kActivation,
+  kSplineForces,
+  kTransfer,
+  kExternal,
+  kIntegrate,
+  kGuard,
+  kStageCount
+};
 inline constexpr std::array<const char*, kStageCount> kStageNames = {
-    "activation", "spline_forces", "transfer", "integrate", "guard"};
+    "activation", "spline_forces", "transfer", "external", "integrate", "guard"};
 
 /// A run that went numerically wrong: a non-finite state, or one that diverges (a vertex more
 /// than 100 body sizes from rest). Inverted elements alone are not an error (the co-rotational
@@ -112,6 +131,14 @@ public:
   double time() const { return t_; }
   long steps() const { return steps_; }
   void set_state(const Points& x, const Points& v);
+  /// Replaces spline s's contraction factors (one value, or one per segment) until the next
+  /// call: for controllers that compute alpha outside the scene's activation. The spline's
+  /// activation becomes `Kind::External` (no longer evaluated in time).
+  void set_alpha(int s, const Eigen::VectorXd& alpha);
+
+  /// Adds a force field (ground friction, a rigid world) evaluated in every step from now on.
+  void add_force_field(std::shared_ptr<ForceField<D>> field);
+  const std::vector<std::shared_ptr<ForceField<D>>>& force_fields() const { return fields_; }
 
   struct SplineState {
     std::string name;
@@ -122,6 +149,9 @@ public:
     Eigen::VectorXd alpha; ///< current contraction factors
     Points p, vp, f;       ///< spline points, their velocities and forces (last computed)
     bool damped = false;
+    bool off_when_inactive = false; ///< SplineSpec::Inactive::Off
+    bool active = true;             ///< false: off this step (forces zero, stages skipped)
+    long inactive_steps = 0;        ///< steps in which it was off
   };
   const std::vector<SplineState>& splines() const { return splines_; }
   /// Spline-point positions p = B x of spline s for the current state.
@@ -148,6 +178,7 @@ public:
     long factorizations = 0; ///< numeric factorisations of the implicit matrix
     long solves = 0;         ///< linear solves
     long newton_iterations = 0;
+    long guard_checks = 0; ///< energy evaluations of the guard
   };
   const Timing& timing() const { return timing_; }
   /// (stage or work, reason) pairs for what this scene does not need.
@@ -157,8 +188,9 @@ private:
   void compute_spline_forces(const Points& x, const Points& v, double t, Points& Fact);
   void total_force(const Points& x, const Points& v, double t, Points& F);
   /// A = mass_scale M + elastic_scale K(x) [+ spline_k W^T H B + spline_c W^T C_s B].
+  /// ... + field_k K_fields + field_c C_fields (the force fields' vertex blocks of this step).
   void assemble(const Points& x, double mass_scale, double elastic_scale, double spline_k,
-                double spline_c, bool with_splines);
+                double spline_c, bool with_splines, double field_k, double field_c);
   void build_spline_slots();
   /// F -= scale (spline stiffness of the matrix) v, consistent with assemble().
   void add_spline_stiffness_product(const Points& x, const Points& v, double scale,
@@ -171,6 +203,11 @@ private:
   void step_implicit();
   void step_static();
   void check(const char* stage, const Points& x_good) const;
+  void check_energy();
+  double energy_limit() const;
+  [[noreturn]] void fail(const std::string& what, const Points& x_diag) const;
+  typename ForceField<D>::StepInfo step_info(bool implicit) const;
+  void add_field_stiffness_product(const Points& v, double scale, Points& F) const;
   void flatten_solve(const Points& rhs, Points& out);
 
   std::shared_ptr<const Mesh<D>> mesh_;
@@ -198,8 +235,18 @@ private:
   Eigen::SparseLU<Eigen::SparseMatrix<double>> lu_;
   bool use_lu_ = false; // unsymmetric matrix (a spline with W != B in the matrix)
   bool pattern_analyzed_ = false, factor_valid_ = false;
+  bool factor_plain_ = false; // the factor is of M + hC + h^2 K alone (reusable)
   double factor_dt_ = 0;
   Timing timing_;
+
+  std::vector<std::shared_ptr<ForceField<D>>> fields_;
+  std::vector<typename S::Mat> field_K_, field_C_; // per-vertex Jacobian blocks of the fields
+  bool field_jacobians_ = false;                   // some field has blocks this step
+  // Energy guard: the state at the last passed check (what a failed run keeps) and the bound.
+  Points x_checked_, v_checked_;
+  double t_checked_ = 0;
+  long steps_checked_ = 0;
+  double energy0_ = 0, capacity_max_ = 0, work_scale_ = 0;
 };
 
 extern template class Simulation<2>;

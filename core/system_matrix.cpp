@@ -31,6 +31,18 @@ SystemMatrix<D>::SystemMatrix(const Mesh<D>& mesh,
         slot_[(size_t(e) * nd + b) * nd + a] = index_of(dof(e, a), dof(e, b));
   diag_.resize(n);
   for (int i = 0; i < n; ++i) diag_[i] = index_of(i, i);
+  vblock_.resize(size_t(n) * D);
+  for (int j = 0; j < mesh.n_vertices(); ++j)
+    for (int b = 0; b < D; ++b)
+      for (int a = 0; a < D; ++a) vblock_[(size_t(j) * D + b) * D + a] = index_of(D * j + a, D * j + b);
+}
+
+template <int D>
+void SystemMatrix<D>::add_vertex_block(int j, const typename Simplex<D>::Mat& B, double scale) {
+  double* v = A_.valuePtr();
+  const int* s = &vblock_[size_t(j) * D * D];
+  for (int b = 0; b < D; ++b)
+    for (int a = 0; a < D; ++a) v[s[b * D + a]] += scale * B(a, b);
 }
 
 template <int D> int SystemMatrix<D>::index(int r, int c) const {

@@ -23,6 +23,8 @@ public:
   void add_element(int e, const ElementMat& Ke, double scale);
   /// A += diag(d) for a vector of size D#V.
   void add_diagonal(const Eigen::VectorXd& d);
+  /// A(j, j) block += scale * B, the D x D block of vertex j (force fields' Jacobians).
+  void add_vertex_block(int j, const typename Simplex<D>::Mat& B, double scale);
   /// Value index of entry (row, col); the entry must be in the pattern.
   int index(int row, int col) const;
   /// A.valuePtr()[slot] += v, for slots from index().
@@ -36,6 +38,7 @@ private:
   Eigen::SparseMatrix<double> A_;
   std::vector<int> slot_; // per element, n_dofs^2 value indices (column-major in the element)
   std::vector<int> diag_; // value index of each diagonal entry
+  std::vector<int> vblock_; // per vertex, D*D value indices of its diagonal block (column-major)
 };
 
 extern template class SystemMatrix<2>;

@@ -1,11 +1,11 @@
-// Per-stage timing of the contracting bar (lesson 01) at three mesh resolutions.
-//
-//   bench_stages [--steps N] [--out FILE.json]
+// Suite `stages`: per-stage timing of the contracting bar (lesson 01) at three mesh resolutions.
 //
 // Each resolution runs N steps; the time of every stage is read per step from the simulation's
 // stage clock, and the table reports the median (and quartiles) over steps, in ms per step.
 // Two configurations: the lesson's (co-rotational, splines implicit: the matrix is re-factorised
 // every step) and a linear material with explicit splines (factorised once).
+#include "bench/bench.hpp"
+
 #include "app/run.hpp"
 #include "app/scene_io.hpp"
 
@@ -21,17 +21,11 @@ using namespace actspline::app;
 
 namespace {
 
-struct Quartiles {
-  double q1, median, q3;
-};
-Quartiles quartiles(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  auto at = [&](double q) { return v[std::min(v.size() - 1, size_t(q * (v.size() - 1) + 0.5))]; };
-  return {at(0.25), at(0.5), at(0.75)};
-}
+using bench::Quartiles;
+using bench::quartiles;
 
-json scene(int nx, bool lesson) {
-  json j = read_json(std::string(ACTSPLINE_SOURCE_DIR) + "/lessons/01-contracting-bar/bar.json");
+json scene(const bench::Options& opt, int nx, bool lesson) {
+  json j = bench::lesson(opt, "lessons/01-contracting-bar/bar.json");
   j["mesh"]["nx"] = nx;
   j["mesh"]["ny"] = nx / 10;
   j["splines"][0]["segments"] = nx; // about one spline point per element column
@@ -43,28 +37,15 @@ json scene(int nx, bool lesson) {
   return j;
 }
 
-} // namespace
-
-int main(int argc, char** argv) {
-  long steps = 300;
-  std::string out;
-  for (int i = 1; i < argc; ++i) {
-    if (!std::strcmp(argv[i], "--steps") && i + 1 < argc)
-      steps = std::atol(argv[++i]);
-    else if (!std::strcmp(argv[i], "--out") && i + 1 < argc)
-      out = argv[++i];
-    else {
-      std::fprintf(stderr, "usage: bench_stages [--steps N] [--out FILE.json]\n");
-      return 2;
-    }
-  }
+json run_stages(const bench::Options& opt) {
+  const long steps = opt.quick ? 20 : 300;
   json results = json::array();
-  std::printf("%-34s %6s %6s | %-22s %-22s %-22s %-22s | %s\n", "configuration", "verts", "elems",
+  if (opt.progress) std::fprintf(stderr, "%-34s %6s %6s | %-22s %-22s %-22s %-22s | %s\n", "configuration", "verts", "elems",
               "step ms (q1 med q3)", "spline_forces ms", "transfer ms", "integrate ms",
               "spline share");
   for (bool lesson : {true, false})
     for (int nx : {40, 80, 160}) {
-      json j = scene(nx, lesson);
+      json j = scene(opt, nx, lesson);
       const std::string file = "bar(nx=" + std::to_string(nx) + ")";
       resolve(j, file);
       const Scene<2> sc = build_scene<2>(j, file);
@@ -87,7 +68,7 @@ int main(int argc, char** argv) {
       const std::string name =
           std::string(lesson ? "corotational, implicit splines" : "linear, explicit splines") +
           " nx=" + std::to_string(nx);
-      std::printf("%-34s %6d %6d | %6.3f %6.3f %6.3f   %6.4f %6.4f %6.4f   %6.4f %6.4f %6.4f   "
+      if (opt.progress) std::fprintf(stderr, "%-34s %6d %6d | %6.3f %6.3f %6.3f   %6.4f %6.4f %6.4f   %6.4f %6.4f %6.4f   "
                   "%6.3f %6.3f %6.3f   | %5.2f%%\n",
                   name.c_str(), sc.mesh->n_vertices(), sc.mesh->n_elements(), qt.q1, qt.median,
                   qt.q3, qf.q1, qf.median, qf.q3, qr.q1, qr.median, qr.q3, qi.q1, qi.median, qi.q3,
@@ -106,7 +87,11 @@ int main(int argc, char** argv) {
       }
       results.push_back(r);
     }
-  if (!out.empty())
-    write_atomically(out, json{{"benchmark", "bench_stages"}, {"results", results}}.dump(2) + "\n");
-  return 0;
+  bench::write_json(opt, "stages.json", json{{"benchmark", "stages"}, {"results", results}});
+  return json{{"configurations", results.size()}};
 }
+
+} // namespace
+
+ACTSPLINE_BENCH_SUITE(stages, "per-stage timing of the contracting bar", run_stages);
+

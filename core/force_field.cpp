@@ -1,0 +1,83 @@
+#include "core/force_field.hpp"
+
+#include <cmath>
+
+namespace actspline {
+
+template <int D>
+GroundFriction<D>::GroundFriction(const Mesh<D>& mesh, const Eigen::VectorXd& masses,
+                                  Options options)
+    : opt_(std::move(options)) {
+  const int nv = mesh.n_vertices();
+  if (!(opt_.mu_axial >= 0) || !(opt_.mu_normal >= 0))
+    throw Error("ground friction: mu_axial and mu_normal must be >= 0");
+  if (!(opt_.regularize > 0)) throw Error("ground friction: regularize must be > 0 (m/s)");
+  if (!(opt_.gravity >= 0)) throw Error("ground friction: gravity must be >= 0");
+  if (opt_.axis.cols() == 0) {
+    opt_.axis.setZero(D, nv);
+    opt_.axis.row(0).setOnes();
+  }
+  if (opt_.axis.cols() != nv) throw Error("ground friction: give one axis direction per vertex");
+  for (int j = 0; j < nv; ++j) {
+    const double n = opt_.axis.col(j).norm();
+    if (!(n > 0)) throw Error("ground friction: axis of vertex " + std::to_string(j) + " is zero");
+    opt_.axis.col(j) /= n;
+  }
+  if (opt_.vertices.empty())
+    for (int j = 0; j < nv; ++j) vertices_.push_back(j);
+  else
+    vertices_ = opt_.vertices;
+  load_.resize(int(vertices_.size()));
+  for (int i = 0; i < int(vertices_.size()); ++i) {
+    const int j = vertices_[i];
+    if (j < 0 || j >= nv) throw Error("ground friction: vertex " + std::to_string(j) + " does not exist");
+    load_[i] = masses[j] * opt_.gravity;
+  }
+  axis_ = opt_.axis;
+  C_.assign(vertices_.size(), Mat::Zero());
+}
+
+template <int D>
+void GroundFriction<D>::begin_step(const StepInfo& info, const Points& x, const Points& v) {
+  // The axis turns with the body: each vertex's rest axis rotated by the polar factor of the
+  // volume-weighted mean deformation gradient of its elements.
+  const auto& mesh = info.mesh;
+  const auto& T = mesh.elements();
+  std::vector<Mat> Fsum(mesh.n_vertices(), Mat::Zero());
+  for (int e = 0; e < mesh.n_elements(); ++e) {
+    const Mat F = mesh.volumes()[e] * info.elasticity.deformation_gradient(e, x);
+    for (int k = 0; k <= D; ++k) Fsum[T(k, e)] += F;
+  }
+  dissipation_ = 0;
+  const double eps2 = opt_.regularize * opt_.regularize;
+  for (int i = 0; i < int(vertices_.size()); ++i) {
+    const int j = vertices_[i];
+    const Vec t = info.elasticity.rotation(Fsum[j]) * opt_.axis.col(j);
+    axis_.col(j) = t;
+    const Mat tt = t * t.transpose();
+    // mu_n across the axis: in 2D n n^T = I - t t^T; in 3D the whole complement of t.
+    const Mat A = opt_.mu_axial * tt + opt_.mu_normal * (Mat::Identity() - tt);
+    C_[i] = (load_[i] / std::sqrt(v.col(j).squaredNorm() + eps2)) * A;
+    dissipation_ += v.col(j).dot(C_[i] * v.col(j));
+  }
+}
+
+template <int D>
+void GroundFriction<D>::add_forces(const Points&, const Points& v, Points& F) const {
+  for (int i = 0; i < int(vertices_.size()); ++i) {
+    const int j = vertices_[i];
+    F.col(j) -= C_[i] * v.col(j);
+  }
+}
+
+template <int D>
+bool GroundFriction<D>::add_vertex_jacobians(const Points&, const Points&, std::vector<Mat>&,
+                                             std::vector<Mat>& C) const {
+  for (int i = 0; i < int(vertices_.size()); ++i) C[vertices_[i]] += C_[i];
+  return true;
+}
+
+template class GroundFriction<2>;
+template class GroundFriction<3>;
+
+} // namespace actspline
