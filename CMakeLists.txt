@@ -19,7 +19,7 @@ endif()
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(doctest REQUIRED)
-find_package(box2d QUIET)
+find_package(box2d 2.4 REQUIRED) # the rigid world of 2D scenes (src2d/ only)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)
 pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot) # charts: PLplot's Cairo driver
@@ -30,10 +30,10 @@ add_library(actspline_core STATIC ${ACTSPLINE_CORE_SOURCES})
 target_include_directories(actspline_core PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(actspline_core PUBLIC Eigen3::Eigen)
 
-# src2d / src3d: mesh generators (and later the Box2D coupling) per dimension.
+# src2d / src3d: mesh generators per dimension; src2d also couples bodies to a Box2D world.
 file(GLOB ACTSPLINE_SRC2D_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src2d/*.cpp)
 add_library(actspline_src2d STATIC ${ACTSPLINE_SRC2D_SOURCES})
-target_link_libraries(actspline_src2d PUBLIC actspline_core)
+target_link_libraries(actspline_src2d PUBLIC actspline_core box2d::box2d)
 file(GLOB ACTSPLINE_SRC3D_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src3d/*.cpp)
 add_library(actspline_src3d STATIC ${ACTSPLINE_SRC3D_SOURCES})
 target_link_libraries(actspline_src3d PUBLIC actspline_core)
