@@ -5,10 +5,10 @@
 //                   [--size WxH] [--out DIR] [--set /json/pointer=value ...]
 //   actspline params            every scene parameter with default, unit and range (Markdown)
 #include "app/figure.hpp"
-#include "bench/bench.hpp"
 #include "app/run.hpp"
 #include "app/scene_io.hpp"
 #include "app/scene_schema.hpp"
+#include "bench/bench.hpp"
 
 #include <cstdio>
 #include <cstring>

@@ -155,6 +155,7 @@ template <int D> json run(const Scene<D>& scene, const std::string& file, const 
   auto last_print = t0;
   try {
     for (long i = 0; i < steps && failure.empty(); ++i) {
+      if (scene.control) scene.control(sim);
       sim.step();
       if (every > 0 && (i + 1) % every == 0) record();
       renderer.observe(sim);

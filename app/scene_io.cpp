@@ -446,6 +446,8 @@ template <int D> Scene<D> build_scene(const json& j, const std::string& file) {
     ss.bind.radius_in_edges = t["radius_unit"] == "edges";
     ss.bind.snap_outside = t["snap"];
     ss.activation = make_activation(s["activation"], file, ptr + "/activation");
+    ss.inactive =
+        s["inactive"] == "off" ? SplineSpec<D>::Inactive::Off : SplineSpec<D>::Inactive::Spring;
     sc.spec.splines.push_back(std::move(ss));
   }
 
@@ -462,6 +464,22 @@ template <int D> Scene<D> build_scene(const json& j, const std::string& file) {
   sc.spec.spline_jacobian = in["spline_jacobian"] == "local"
                                 ? SimulationSpec<D>::SplineJacobian::Local
                                 : SimulationSpec<D>::SplineJacobian::Exact;
+  sc.spec.energy_limit = in["energy_limit"];
+  sc.spec.guard_every = in["guard_every"];
+  if (j.contains("friction") && !j["friction"].is_null()) {
+    const json& f = j["friction"];
+    typename GroundFriction<D>::Options fo;
+    fo.mu_axial = f["mu_axial"], fo.mu_normal = f["mu_normal"];
+    fo.regularize = f["regularize"], fo.gravity = f["gravity"];
+    const std::string axis = f["axis"];
+    const int a = axis == "x" ? 0 : axis == "y" ? 1 : 2;
+    if (a >= D) throw SceneError(file, "/friction/axis", "axis z needs a 3D scene");
+    fo.axis.setZero(D, mesh.n_vertices());
+    fo.axis.row(a).setOnes();
+    sc.fields.push_back([fo](const Simulation<D>& sim) -> std::shared_ptr<ForceField<D>> {
+      return std::make_shared<GroundFriction<D>>(sim.mesh(), sim.elasticity().masses(), fo);
+    });
+  }
   sc.duration = j["duration"];
   sc.steps = std::max(0L, std::lround(sc.duration / sc.spec.dt));
   read_outputs<D>(j["outputs"], sc, file);
@@ -482,7 +500,9 @@ std::vector<std::vector<typename Simplex<D>::Vec>> control_points(const json& j,
 
 template <int D> Simulation<D> make_simulation(const Scene<D>& scene, const std::string& file) {
   try {
-    return Simulation<D>(scene.mesh, scene.spec);
+    Simulation<D> sim(scene.mesh, scene.spec);
+    for (const auto& make_field : scene.fields) sim.add_force_field(make_field(sim));
+    return sim;
   } catch (const SplineError& e) {
     throw SceneError(file, "/splines/" + std::to_string(e.spline), e.what());
   } catch (const Error& e) {

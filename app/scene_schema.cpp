@@ -190,7 +190,10 @@ Schema make_spline(const Schema& transfer, const Schema& activation, const Schem
        num("k", nullptr, "N/m", 0, inf, "raw per-segment stiffness (instead of kappa)"),
        num("c", nullptr, "N s/m", 0, inf, "raw per-segment damping (instead of eta)"),
        object("transfer", transfer, "force transfer to the mesh"),
-       object("activation", activation, "alpha over time", json{{"type", "constant"}})});
+       object("activation", activation, "alpha over time", json{{"type", "constant"}}),
+       choice("inactive", "spring", {"spring", "off"},
+              "with alpha = 1 on every segment and no damping: spring (eq. 4, still resists "
+              "length changes) or off (a relaxed muscle: no force; its stages are skipped)")});
 }
 
 Schema make_integrator() {
@@ -207,7 +210,21 @@ Schema make_integrator() {
        choice("spline_jacobian", "local", {"exact", "local"},
               "implicit Euler: spline springs in the matrix as the exact W^T H B, or as E^T H E on "
               "the containing elements (as sparse as the mesh; approximate Jacobian, exact "
-              "forces); static solves always use the exact one")});
+              "forces); static solves always use the exact one"),
+       num("energy_limit", 0.0, "J", -inf, inf,
+           "energy guard: stop when kinetic + elastic + spline energy exceeds it; 0 = automatic "
+           "(1000 x what the splines, loads and initial state can supply), < 0 = off"),
+       integer("guard_every", 10, 1, 1000000, "energy guard: check every k steps")});
+}
+
+Schema make_friction() {
+  return schema(
+      "friction",
+      {num("mu_axial", 0.1, "", 0, 100, "Coulomb coefficient along the body axis"),
+       num("mu_normal", 0.3, "", 0, 100, "Coulomb coefficient across the body axis"),
+       positive("regularize", 0.01, "m/s", "speed below which the friction is viscous"),
+       num("gravity", 9.81, "m/s^2", 0, 1000, "g of the normal load m g (seen from above)"),
+       choice("axis", "x", {"x", "y", "z"}, "the body axis at rest (a snake lies along x)")});
 }
 
 const std::vector<std::string> kStages = {"a",       "b",      "c",        "d",     "all",
@@ -315,6 +332,7 @@ const Schema& scene_schema() {
   static const Schema spline = make_spline(transfer, activation, body);
   static const Schema figure = make_figure(), frames = make_frames(), timelapse = make_timelapse(),
                       charts = make_charts();
+  static const Schema friction = make_friction();
   static const Schema integrator = make_integrator(),
                       outputs = make_outputs(figure, frames, timelapse, charts);
   static const Schema scene = [&] {
@@ -327,6 +345,10 @@ const Schema& scene_schema() {
                             objects("loads", load, "constant nodal forces"), grav,
                             objects("splines", spline, "activation splines"),
                             object("integrator", integrator, "time integration"),
+                            object("friction", friction,
+                                   "anisotropic ground friction on every vertex (regularised "
+                                   "Coulomb; none when absent)",
+                                   nullptr),
                             num("duration", 1.0, "s", 0, 1e6, "simulated time"),
                             object("outputs", outputs, "what a run writes besides report.json"),
                             of(Kind::String, "description", nullptr, "", "free text for people")});

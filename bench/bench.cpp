@@ -57,7 +57,9 @@ Quartiles quartiles(std::vector<double> v) {
   return {at(0.25), at(0.5), at(0.75)};
 }
 
-json to_json(const Quartiles& q) { return {{"q1", q.q1}, {"median", q.median}, {"q3", q.q3}}; }
+json to_json(const Quartiles& q) {
+  return {{"q1", q.q1}, {"median", q.median}, {"q3", q.q3}};
+}
 
 json lesson(const Options& opt, const std::string& relative) {
   return app::read_json(opt.source_dir + "/" + relative);

@@ -38,7 +38,7 @@ std::vector<Suite>& suites();
 struct Register {
   Register(std::string name, std::string what, std::function<json(const Options&)> run);
 };
-#define ACTSPLINE_BENCH_SUITE(id, what, fn)                                                     \
+#define ACTSPLINE_BENCH_SUITE(id, what, fn)                                                        \
   static const ::actspline::bench::Register actspline_bench_register_##id(#id, what, fn)
 
 /// Runs the named suites (all when `only` is empty) and writes DIR/bench.json with each suite's
@@ -65,7 +65,8 @@ private:
   std::chrono::steady_clock::time_point t0_;
 };
 
-/// Reads a lesson scene (relative to the repository root), e.g. "lessons/01-contracting-bar/bar.json".
+/// Reads a lesson scene (relative to the repository root), e.g.
+/// "lessons/01-contracting-bar/bar.json".
 json lesson(const Options& opt, const std::string& relative);
 
 /// Writes DIR/<name> atomically (creating DIR), pretty-printed; returns the path.

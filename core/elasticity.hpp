@@ -69,7 +69,6 @@ public:
   typename S::Mat rotation(const typename S::Mat& F) const;
 
 private:
-
   const Mesh<D>* mesh_;
   ElasticModel model_;
   double mu_, lambda_;

@@ -4,6 +4,7 @@
 
 #include "core/simulation.hpp"
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -67,6 +68,10 @@ template <int D> struct Scene {
   double duration = 1.0; ///< [s]
   long steps = 0;        ///< number of steps (duration / dt, rounded)
   Outputs outputs;
+  /// Force fields (ground friction, a rigid world), made afresh for each simulation of the scene.
+  std::vector<std::function<std::shared_ptr<ForceField<D>>(const Simulation<D>&)>> fields;
+  /// Called before every step, e.g. a controller that sets alpha (Simulation::set_alpha).
+  std::function<void(Simulation<D>&)> control;
 };
 
 } // namespace actspline

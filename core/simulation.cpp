@@ -163,8 +163,7 @@ template <int D> void Simulation<D>::add_force_field(std::shared_ptr<ForceField<
   field_C_.assign(x_.cols(), S::Mat::Zero());
 }
 
-template <int D>
-typename ForceField<D>::StepInfo Simulation<D>::step_info(bool implicit) const {
+template <int D> typename ForceField<D>::StepInfo Simulation<D>::step_info(bool implicit) const {
   return {*mesh_, elastic_, t_, spec_.dt, implicit};
 }
 
@@ -174,6 +173,10 @@ template <int D> void Simulation<D>::set_state(const Points& x, const Points& v)
   v_ = v;
   x_checked_ = x_, v_checked_ = v_, t_checked_ = t_, steps_checked_ = steps_;
   factor_valid_ = factor_valid_ && elastic_.is_linear();
+  // The energy guard's "initial energy" includes a state given here (a body released squashed
+  // or moving would otherwise trip the automatic bound at once).
+  const double E = kinetic_energy() + elastic_energy() + spline_energy();
+  if (std::isfinite(E)) energy0_ = std::max(energy0_, E);
 }
 
 template <int D>
@@ -290,8 +293,8 @@ void Simulation<D>::add_spline_stiffness_product(const Points& x, const Points& 
 
 template <int D>
 void Simulation<D>::assemble(const Points& x, double mass_scale, double elastic_scale,
-                             double spline_k, double spline_c, bool with_splines,
-                             double field_k, double field_c) {
+                             double spline_k, double spline_c, bool with_splines, double field_k,
+                             double field_c) {
   if (!A_) build_spline_slots();
   A_->set_zero();
   for (int e = 0; e < mesh_->n_elements(); ++e)
@@ -342,18 +345,18 @@ void Simulation<D>::add_field_stiffness_product(const Points& v, double scale, P
 template <int D> void Simulation<D>::factorize() {
   if (!pattern_analyzed_) {
     if (use_lu_)
-      lu_.analyzePattern(A_->matrix());
+      lu_->analyzePattern(A_->matrix());
     else
-      ldlt_.analyzePattern(A_->matrix());
+      ldlt_->analyzePattern(A_->matrix());
     pattern_analyzed_ = true;
   }
   bool ok;
   if (use_lu_) {
-    lu_.factorize(A_->matrix());
-    ok = lu_.info() == Eigen::Success;
+    lu_->factorize(A_->matrix());
+    ok = lu_->info() == Eigen::Success;
   } else {
-    ldlt_.factorize(A_->matrix());
-    ok = ldlt_.info() == Eigen::Success;
+    ldlt_->factorize(A_->matrix());
+    ok = ldlt_->info() == Eigen::Success;
   }
   ++timing_.factorizations;
   if (!ok) {
@@ -370,9 +373,9 @@ template <int D> void Simulation<D>::flatten_solve(const Points& rhs, Points& ou
     if (pinned_vertex_[j]) r.col(j).setZero();
   out.resize(D, r.cols());
   if (use_lu_)
-    flat<D>(out) = lu_.solve(flat<D>(r));
+    flat<D>(out) = lu_->solve(flat<D>(r));
   else
-    flat<D>(out) = ldlt_.solve(flat<D>(r));
+    flat<D>(out) = ldlt_->solve(flat<D>(r));
   ++timing_.solves;
 }
 
@@ -411,24 +414,49 @@ template <int D> void Simulation<D>::step_implicit() {
   rhs = F;
   elastic_.add_stiffness_product(x_, v_, h, rhs); // f - h K v, K the same stiffness as in A:
   if (with_splines) add_spline_stiffness_product(x_, v_, h, rhs); // elastic + spline springs
-  add_field_stiffness_product(v_, h, rhs);                         // + force-field blocks
+  add_field_stiffness_product(v_, h, rhs);                        // + force-field blocks
   update_matrix(x_);
   flatten_solve(h * rhs, dv);
   Points v1 = v_ + dv;
   ++timing_.newton_iterations;
   // Further Newton steps on r(v1) = M (v1 - v) - h f(x + h v1, v1).
   const double ref = h * F.norm() + 1e-300;
+  Points g, gt;
+  auto residual = [&](const Points& vt, Points& out) {
+    total_force(x_ + h * vt, vt, t1, F);
+    out = (vt - v_) * elastic_.masses().asDiagonal() - h * F;
+    for (int j = 0; j < int(out.cols()); ++j)
+      if (pinned_vertex_[j]) out.col(j).setZero();
+    return out.norm();
+  };
+  // Line search: from `from` (residual norm r) along dv, keep the first of s = 1, 1/2, ... 1/128
+  // whose residual is smaller (or the last); v1, g and r become the accepted point.
+  bool have_g = false;
+  double r = 0;
+  auto search = [&](const Points& from, const Points& step) {
+    double s = 1, rt = 0;
+    for (int ls = 0;; ++ls) {
+      rt = residual(from + s * step, gt);
+      if (rt < r || ls == 7) break;
+      s *= 0.5;
+    }
+    v1 = from + s * step, g = gt, r = rt, have_g = true;
+  };
+  if (spec_.newton_line_search) {
+    r = residual(v_, g); // the residual at v1 = v, where the linearised first step starts
+    search(v_, dv);
+  }
   for (int it = 1; it < spec_.newton_iterations; ++it) {
-    const Points x1 = x_ + h * v1;
-    total_force(x1, v1, t1, F);
-    Points g = (v1 - v_) * elastic_.masses().asDiagonal() - h * F;
-    for (int j = 0; j < int(g.cols()); ++j)
-      if (pinned_vertex_[j]) g.col(j).setZero();
-    if (g.norm() <= spec_.newton_tolerance * ref) break;
-    update_matrix(x1);
+    if (!have_g) r = residual(v1, g);
+    if (r <= spec_.newton_tolerance * ref) break;
+    update_matrix(x_ + h * v1);
     flatten_solve(-g, dv);
-    v1 += dv;
     ++timing_.newton_iterations;
+    have_g = false;
+    if (spec_.newton_line_search)
+      search(Points(v1), dv);
+    else
+      v1 += dv;
   }
   v_ = v1;
   x_ += h * v_;
@@ -488,8 +516,7 @@ template <int D> void Simulation<D>::check(const char* stage, const Points& x_go
   fail(os.str(), finite ? x_ : x_good);
 }
 
-template <int D>
-void Simulation<D>::fail(const std::string& what, const Points& x_diag) const {
+template <int D> void Simulation<D>::fail(const std::string& what, const Points& x_diag) const {
   // Name the worst element (of the bad state if it is finite, else of the last good one) and
   // the most strained segment: where to look first.
   std::ostringstream os;
@@ -522,7 +549,8 @@ template <int D> void Simulation<D>::step() {
         std::fill(field_K_.begin(), field_K_.end(), S::Mat::Zero());
         std::fill(field_C_.begin(), field_C_.end(), S::Mat::Zero());
         for (const auto& f : fields_)
-          field_jacobians_ = f->add_vertex_jacobians(x_, v_, field_K_, field_C_) || field_jacobians_;
+          field_jacobians_ =
+              f->add_vertex_jacobians(x_, v_, field_K_, field_C_) || field_jacobians_;
       }
     }
     switch (spec_.integrator) {
@@ -570,8 +598,8 @@ template <int D> void Simulation<D>::check_energy() {
   double capacity = 0;
   for (const auto& s : splines_)
     if (s.active)
-      capacity += 0.5 * (s.coef.k.array() * ((1 - s.alpha.array()) * s.coef.l0.array()).square())
-                            .sum();
+      capacity +=
+          0.5 * (s.coef.k.array() * ((1 - s.alpha.array()) * s.coef.l0.array()).square()).sum();
   capacity_max_ = std::max(capacity_max_, capacity);
   ++timing_.guard_checks;
   const double E = kinetic_energy() + elastic_energy() + spline_energy();

@@ -71,6 +71,10 @@ template <int D> struct SimulationSpec {
   double dt = 1e-3;               ///< [s]
   int newton_iterations = 1;      ///< implicit Euler: Newton steps per time step
   double newton_tolerance = 1e-8; ///< relative residual at which Newton stops early
+  /// Implicit Euler: backtrack every Newton step (the first included) on the residual norm
+  /// |M (v1 - v) - h f(x + h v1, v1)|, halving it up to 7 times until the norm decreases. Costs
+  /// one force evaluation per trial (and one more per step); off: the plain steps.
+  bool newton_line_search = false;
   int static_iterations = 50;     ///< static: Newton steps at most per solve
   /// Implicit Euler: include the spline springs in the system matrix through W^T H B (stable for
   /// stiff splines; the matrix then changes every step). Static solves always include them.
@@ -85,21 +89,15 @@ template <int D> struct SimulationSpec {
   /// Energy guard: the run stops when kinetic + elastic + spline energy exceeds this bound [J].
   /// 0: automatic, 1000 x (initial energy + the most the splines can store at their activation,
   /// sum k_i/2 ((1 - alpha_i) l0_i)^2, + the work of loads and gravity over one body size).
+  /// The initial energy is that of the rest state, or the largest of any state given to
+  /// set_state().
   /// < 0: off. Checked every `guard_every` steps.
   double energy_limit = 0;
   int guard_every = 10;
 };
 
 /// Names of the timed stages, in the order they run.
-enum Stage {
-  kActivation,
-  kSplineForces,
-  kTransfer,
-  kExternal,
-  kIntegrate,
-  kGuard,
-  kStageCount
-};
+enum Stage { kActivation, kSplineForces, kTransfer, kExternal, kIntegrate, kGuard, kStageCount };
 inline constexpr std::array<const char*, kStageCount> kStageNames = {
     "activation", "spline_forces", "transfer", "external", "integrate", "guard"};
 
@@ -231,8 +229,11 @@ private:
     std::vector<int> slot;      // D*D slots of block (j,k), then D*D of block (k,j)
   };
   std::vector<SplineSlots> spline_slots_;
-  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt_;
-  Eigen::SparseLU<Eigen::SparseMatrix<double>> lu_;
+  // Held by pointer: Eigen's solvers are not movable, and a Simulation is.
+  std::unique_ptr<Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>>> ldlt_ =
+      std::make_unique<Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>>>();
+  std::unique_ptr<Eigen::SparseLU<Eigen::SparseMatrix<double>>> lu_ =
+      std::make_unique<Eigen::SparseLU<Eigen::SparseMatrix<double>>>();
   bool use_lu_ = false; // unsymmetric matrix (a spline with W != B in the matrix)
   bool pattern_analyzed_ = false, factor_valid_ = false;
   bool factor_plain_ = false; // the factor is of M + hC + h^2 K alone (reusable)

@@ -34,7 +34,8 @@ SystemMatrix<D>::SystemMatrix(const Mesh<D>& mesh,
   vblock_.resize(size_t(n) * D);
   for (int j = 0; j < mesh.n_vertices(); ++j)
     for (int b = 0; b < D; ++b)
-      for (int a = 0; a < D; ++a) vblock_[(size_t(j) * D + b) * D + a] = index_of(D * j + a, D * j + b);
+      for (int a = 0; a < D; ++a)
+        vblock_[(size_t(j) * D + b) * D + a] = index_of(D * j + a, D * j + b);
 }
 
 template <int D>

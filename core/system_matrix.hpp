@@ -36,8 +36,8 @@ public:
 
 private:
   Eigen::SparseMatrix<double> A_;
-  std::vector<int> slot_; // per element, n_dofs^2 value indices (column-major in the element)
-  std::vector<int> diag_; // value index of each diagonal entry
+  std::vector<int> slot_;   // per element, n_dofs^2 value indices (column-major in the element)
+  std::vector<int> diag_;   // value index of each diagonal entry
   std::vector<int> vblock_; // per vertex, D*D value indices of its diagonal block (column-major)
 };
 

@@ -21,8 +21,14 @@ Snapshot snapshot(const Simulation<2>& sim, const std::string& scene_name) {
     Points2 vp;
     st.binding.B.apply(sim.x(), sp.p);
     st.binding.B.apply(sim.v(), vp);
-    st.activation.evaluate(sim.time(), st.s_mid, sp.alpha);
-    spline_forces<2>(sp.p, vp, st.coef, sp.alpha, st.damped, sp.f);
+    if (st.activation.kind == Activation::Kind::External)
+      sp.alpha = st.alpha; // set by a controller: what the last step used
+    else
+      st.activation.evaluate(sim.time(), st.s_mid, sp.alpha);
+    if (st.off_when_inactive && !st.damped && (sp.alpha.array() == 1.0).all())
+      sp.f.setZero(2, sp.p.cols()); // a relaxed muscle declared off exerts no force
+    else
+      spline_forces<2>(sp.p, vp, st.coef, sp.alpha, st.damped, sp.f);
     for (const auto& pb : st.binding.points) sp.element.push_back(pb.element);
     sp.W = st.binding.W;
     sp.scheme = st.binding.scheme;
@@ -32,6 +38,9 @@ Snapshot snapshot(const Simulation<2>& sim, const std::string& scene_name) {
     s.splines.push_back(std::move(sp));
   }
   s.energy_density = sim.elasticity().energy_density(sim.x());
+  for (const auto& f : sim.force_fields())
+    if (const auto* o = dynamic_cast<const HasOutlines<2>*>(f.get()))
+      for (auto& outline : o->outlines()) s.outlines.push_back(std::move(outline));
   return s;
 }
 

@@ -3,6 +3,7 @@
 // struct and draws only from the copy.
 #pragma once
 
+#include "core/outline.hpp"
 #include "core/simulation.hpp"
 
 #include <string>
@@ -38,6 +39,8 @@ struct Snapshot {
   std::vector<SplineSnapshot> splines;
   Points2 F_act;                  ///< 2 x #V transferred force W^T f [N]
   Eigen::VectorXd energy_density; ///< per element [J/m^3]
+  std::vector<Outline<2>>
+      outlines; ///< rigid walls, obstacles and props (force fields that have them)
 };
 
 /// Copies the current state of `sim`. The spline forces are evaluated at the current positions,

@@ -99,6 +99,13 @@ Box world_box(const Snapshot& s, const FigureOptions& opt) {
   }
   b.add(s.X0);
   b.add(s.x);
+  for (const auto& o : s.outlines) {
+    if (o.shape == Outline<2>::Shape::Circle) {
+      b.add(o.centre[0] - o.radius, o.centre[1] - o.radius);
+      b.add(o.centre[0] + o.radius, o.centre[1] + o.radius);
+    } else
+      b.add(o.points);
+  }
   for (const auto& sp : s.splines) {
     b.add(sp.p);
     for (const auto& c : sp.control) b.add(c[0], c[1]);
@@ -224,6 +231,42 @@ void boundary_path(Canvas& c, const View& v, const Points2& X,
   for (const auto& e : edges) {
     c.move_to(v.px(X(0, e[0])), v.py(X(1, e[0])));
     c.line_to(v.px(X(0, e[1])), v.py(X(1, e[1])));
+  }
+}
+
+// Rigid walls and obstacles in dark grey, props in sand, with a spoke on circles so that their
+// rotation shows.
+void draw_outlines(Canvas& c, const View& v, const std::vector<Outline<2>>& outlines, double u,
+                   double fade = 1.0) {
+  for (const auto& o : outlines) {
+    const Rgb fill = hex(o.dynamic ? 0xE8C07A : 0x9A9A9A),
+              edge = hex(o.dynamic ? 0x8A5A00 : 0x4D4D4D);
+    switch (o.shape) {
+    case Outline<2>::Shape::Circle: {
+      c.circle(v.px(o.centre[0]), v.py(o.centre[1]), o.radius * v.scale);
+      c.fill(fill, fade, true);
+      c.stroke(edge, fade, 1.2 * u);
+      c.move_to(v.px(o.centre[0]), v.py(o.centre[1]));
+      c.line_to(v.px(o.centre[0] + o.radius * std::cos(o.angle)),
+                v.py(o.centre[1] + o.radius * std::sin(o.angle)));
+      c.stroke(edge, fade, 1.2 * u);
+      break;
+    }
+    case Outline<2>::Shape::Polygon:
+    case Outline<2>::Shape::Segment: {
+      for (Eigen::Index k = 0; k < o.points.cols(); ++k) {
+        const double x = v.px(o.points(0, k)), y = v.py(o.points(1, k));
+        k == 0 ? c.move_to(x, y) : c.line_to(x, y);
+      }
+      if (o.shape == Outline<2>::Shape::Polygon) {
+        c.close();
+        c.fill(fill, fade, true);
+        c.stroke(edge, fade, 1.2 * u);
+      } else
+        c.stroke(edge, fade, 2.5 * u);
+      break;
+    }
+    }
   }
 }
 
@@ -566,6 +609,7 @@ void draw_panel(Canvas& c, const Snapshot& s, Stage st, const Rect& rect, const 
           opt};
   title(c, P, st);
   c.save_clip(rect.x, rect.y, rect.w, rect.h);
+  draw_outlines(c, P.view, s.outlines, m.u);
   switch (st) {
   case Stage::Binding:
     stage_binding(c, P);
@@ -701,6 +745,17 @@ void render_timelapse(const std::vector<Snapshot>& moments, Stage stage, const F
   c.stroke(hex(0x8C8C8C), 1.0, 1.0 * u, false, 4 * u);
   const Rgb dark = hex(0x0072B2), white = hex(0xFFFFFF);
   // Oldest first, so that newer moments lie on top; w runs from 0 (oldest) to 1 (newest).
+  // Static outlines once; props at every moment, older ones fainter.
+  std::vector<Outline<2>> fixed;
+  for (const auto& o : moments.back().outlines)
+    if (!o.dynamic) fixed.push_back(o);
+  draw_outlines(c, v, fixed, u);
+  for (int k = 0; k < n; ++k) {
+    std::vector<Outline<2>> props;
+    for (const auto& o : moments[k].outlines)
+      if (o.dynamic) props.push_back(o);
+    draw_outlines(c, v, props, u, n > 1 ? 0.25 + 0.75 * double(k) / (n - 1) : 1.0);
+  }
   for (int k = 0; k < n; ++k) {
     const Snapshot& s = moments[k];
     const double w = n > 1 ? double(k) / (n - 1) : 1.0;

@@ -269,9 +269,14 @@ TEST_CASE(
 }
 
 TEST_CASE("every lesson scene is valid") {
+  int scenes = 0;
   for (auto& e : fs::recursive_directory_iterator(fs::path(ACTSPLINE_SOURCE_DIR) / "lessons")) {
     if (e.path().extension() != ".json") continue;
+    const json j = read_json(e.path().string());
+    if (j.contains("glyphs")) continue; // letter data (app/glyphs), not a scene
     CAPTURE(e.path().string());
-    CHECK(error_of(read_json(e.path().string()), e.path().string()) == "");
+    CHECK(error_of(j, e.path().string()) == "");
+    ++scenes;
   }
+  CHECK(scenes >= 2);
 }
