@@ -263,7 +263,8 @@ template <int D> void OutputRenderer<D>::observe(const Simulation<D>& sim) {
         const auto tf = Clock::now();
         const FigureOutput& fo = o.figures[it->second.figure];
         const render::Stage stage = render::parse_stage(fo.stage);
-        const auto opt = figure_options(fo.format, fo.width, fo.height);
+        auto opt = figure_options(fo.format, fo.width, fo.height);
+        opt.world = fo.window;
         const std::string name =
             scene_.name + "-" +
             (stage == render::Stage::All ? "fig2" : render::stage_letter(stage)) + "-t" +

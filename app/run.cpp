@@ -196,8 +196,15 @@ template <int D> json run(const Scene<D>& scene, const std::string& file, const 
                       {"newton_iterations", tm.newton_iterations}};
   json skipped = json::array();
   for (auto& [what, why] : sim.skipped()) skipped.push_back({{"stage", what}, {"why", why}});
-  skipped.push_back(
-      {{"stage", "rigid_world"}, {"why", "the scene has no rigid bodies: no Box2D world"}});
+  bool rigid = false;
+  for (const auto& f : sim.force_fields()) rigid = rigid || std::string(f->name()) == "rigid_world";
+  if (!rigid)
+    skipped.push_back(
+        {{"stage", "rigid_world"}, {"why", "the scene has no rigid bodies: no Box2D world"}});
+  json fields = json::array();
+  for (const auto& f : sim.force_fields()) fields.push_back(f->name());
+  report["force_fields"] = fields;
+  if (scene.report) report.update(json::parse(scene.report(sim)));
   renderer.finish(sim, report, skipped);
   report["skipped"] = skipped;
   report["metrics"] = metrics(sim);

@@ -1,8 +1,10 @@
 #include "app/scene_io.hpp"
 
+#include "app/letters.hpp"
 #include "app/scene_schema.hpp"
 #include "core/gmsh.hpp"
 #include "src2d/generators.hpp"
+#include "src2d/rigid_world.hpp"
 #include "src3d/generators.hpp"
 
 #include <cmath>
@@ -339,6 +341,12 @@ template <int D> void read_outputs(const json& o, Scene<D>& sc, const std::strin
     FigureOutput fo;
     fo.stage = f["stage"], fo.format = f["format"];
     read_size(f, file, ptr, true, fo.width, fo.height);
+    if (f.contains("window")) {
+      const Eigen::VectorXd w = numbers(f["window"]);
+      if (w.size() != 4 || !(w[2] > w[0] && w[3] > w[1]))
+        throw SceneError(file, ptr + "/window", "must be [x0, y0, x1, y1] with x1 > x0, y1 > y0");
+      fo.window = {w[0], w[1], w[2], w[3]};
+    }
     const Eigen::VectorXd t = numbers(f["times"]);
     for (Eigen::Index k = 0; k < t.size(); ++k) {
       if (t[k] > sc.duration + 0.5 * sc.spec.dt)
@@ -385,20 +393,96 @@ template <int D> void read_outputs(const json& o, Scene<D>& sc, const std::strin
 
 } // namespace
 
+namespace {
+
+src2d::RigidWorldSpec rigid_spec(const json& r, const std::string& file) {
+  src2d::RigidWorldSpec spec;
+  constexpr double deg = 3.14159265358979323846 / 180;
+  if (r.contains("arena") && !r["arena"].is_null()) {
+    const json& a = r["arena"];
+    spec.arena.enabled = true;
+    spec.arena.lower = vec<2>(a["min"]), spec.arena.upper = vec<2>(a["max"]);
+    spec.arena.thickness = a["thickness"];
+    if (!(spec.arena.lower.array() < spec.arena.upper.array()).all())
+      throw SceneError(file, "/rigid/arena/max", "must be above and right of min");
+  }
+  for (size_t i = 0; i < r["bodies"].size(); ++i) {
+    const json& b = r["bodies"][i];
+    src2d::RigidBodySpec rb;
+    rb.name = b.contains("name") ? b["name"].get<std::string>() : "body " + std::to_string(i);
+    const std::string shape = b["shape"];
+    rb.shape = shape == "circle"    ? src2d::RigidBodySpec::Shape::Circle
+               : shape == "polygon" ? src2d::RigidBodySpec::Shape::Polygon
+               : shape == "edge"    ? src2d::RigidBodySpec::Shape::Edge
+                                    : src2d::RigidBodySpec::Shape::Box;
+    rb.dynamic = b["dynamic"];
+    rb.position = vec<2>(b["position"]);
+    rb.angle = b["angle"].get<double>() * deg;
+    if (b.contains("size")) rb.size = vec<2>(b["size"]);
+    if (b.contains("radius")) rb.radius = b["radius"];
+    if (b.contains("vertices"))
+      for (const auto& v : b["vertices"]) {
+        if (v.size() != 2)
+          throw SceneError(file, "/rigid/bodies/" + std::to_string(i) + "/vertices",
+                           "each vertex is [x, y]");
+        rb.vertices.emplace_back(v[0].get<double>(), v[1].get<double>());
+      }
+    rb.density = b["density"];
+    if (b.contains("velocity")) rb.velocity = vec<2>(b["velocity"]);
+    rb.ground_friction = b["ground_friction"];
+    rb.linear_damping = b["linear_damping"], rb.angular_damping = b["angular_damping"];
+    rb.friction = b["friction"], rb.restitution = b["restitution"];
+    spec.bodies.push_back(std::move(rb));
+  }
+  const json& c = r["contact"];
+  spec.contact.stiffness = c["stiffness"], spec.contact.damping = c["damping"];
+  spec.contact.friction = c["friction"], spec.contact.regularize = c["regularize"];
+  spec.contact.margin = c["margin"];
+  spec.gravity = r["gravity"];
+  return spec;
+}
+
+bool present(const json& j, const char* key) {
+  return j.contains(key) && !j[key].is_null();
+}
+
+} // namespace
+
 template <int D> Scene<D> build_scene(const json& j, const std::string& file) {
   Scene<D> sc;
   sc.name = std::filesystem::path(file).stem().string();
   Frame<D> frame;
-  sc.mesh = make_mesh<D>(j["mesh"], file, frame);
-  const Mesh<D>& mesh = *sc.mesh;
-
-  const json& mat = j["material"];
   auto& m = sc.spec.material;
+  const json& mat = j["material"];
   m.youngs = mat["youngs"], m.poisson = mat["poisson"], m.density = mat["density"];
   m.model = mat["model"] == "linear" ? ElasticModel::Linear : ElasticModel::Corotational;
   m.plane = mat["plane"] == "strain" ? PlaneModel::Strain : PlaneModel::Stress;
   m.thickness = mat["thickness"];
   m.rayleigh_mass = mat["rayleigh_mass"], m.rayleigh_stiffness = mat["rayleigh_stiffness"];
+
+  // The body: a mesh, or the snakes of a letters scene (which also bring their splines).
+  Eigen::Matrix<double, D, Eigen::Dynamic> body_axis;
+  if (present(j, "letters")) {
+    if constexpr (D == 2) {
+      if (present(j, "mesh"))
+        throw SceneError(file, "/mesh", "a letters scene generates its bodies; leave mesh out");
+      if (!j["splines"].empty())
+        throw SceneError(file, "/splines", "a letters scene generates its splines; leave them out");
+      LettersSetup L = build_letters(j, file, m);
+      sc.mesh = L.mesh;
+      sc.spec.splines = std::move(L.splines);
+      body_axis = L.axis;
+      sc.control = std::move(L.control);
+      sc.report = std::move(L.report);
+    } else {
+      throw SceneError(file, "/letters", "letters scenes are 2D (dimension 2)");
+    }
+  } else if (!present(j, "mesh")) {
+    throw SceneError(file, "/mesh", "required (a mesh, or letters that generate the bodies)");
+  } else {
+    sc.mesh = make_mesh<D>(j["mesh"], file, frame);
+  }
+  const Mesh<D>& mesh = *sc.mesh;
 
   for (size_t i = 0; i < j["pins"].size(); ++i)
     for (int v : select<D>(j["pins"][i], mesh, file, "/pins/" + std::to_string(i)))
@@ -476,9 +560,25 @@ template <int D> Scene<D> build_scene(const json& j, const std::string& file) {
     if (a >= D) throw SceneError(file, "/friction/axis", "axis z needs a 3D scene");
     fo.axis.setZero(D, mesh.n_vertices());
     fo.axis.row(a).setOnes();
+    if (body_axis.cols() == mesh.n_vertices())
+      fo.axis = body_axis; // each snake along its own heading
     sc.fields.push_back([fo](const Simulation<D>& sim) -> std::shared_ptr<ForceField<D>> {
       return std::make_shared<GroundFriction<D>>(sim.mesh(), sim.elasticity().masses(), fo);
     });
+  }
+  if (present(j, "rigid")) {
+    if constexpr (D == 2) {
+      const src2d::RigidWorldSpec rs = rigid_spec(j["rigid"], file);
+      sc.fields.push_back([rs, file](const Simulation<D>& sim) -> std::shared_ptr<ForceField<D>> {
+        try {
+          return std::make_shared<src2d::RigidWorld>(sim.mesh(), rs);
+        } catch (const Error& e) {
+          throw SceneError(file, "/rigid", e.what());
+        }
+      });
+    } else {
+      throw SceneError(file, "/rigid", "the Box2D rigid world is 2D (dimension 2)");
+    }
   }
   sc.duration = j["duration"];
   sc.steps = std::max(0L, std::lround(sc.duration / sc.spec.dt));
@@ -489,9 +589,10 @@ template <int D> Scene<D> build_scene(const json& j, const std::string& file) {
 template <int D>
 std::vector<std::vector<typename Simplex<D>::Vec>> control_points(const json& j,
                                                                   const std::string& file) {
+  std::vector<std::vector<Vec<D>>> out;
+  if (!present(j, "mesh")) return out; // generated bodies (letters): no control polygons given
   Frame<D> frame;
   make_mesh<D>(j["mesh"], file, frame);
-  std::vector<std::vector<Vec<D>>> out;
   for (size_t i = 0; i < j["splines"].size(); ++i)
     out.push_back(
         spline_controls<D>(j["splines"][i], frame, file, "/splines/" + std::to_string(i)));

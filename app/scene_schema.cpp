@@ -217,6 +217,116 @@ Schema make_integrator() {
        integer("guard_every", 10, 1, 1000000, "energy guard: check every k steps")});
 }
 
+Schema make_rigid_body() {
+  Schema s = schema("rigid body");
+  s.discriminator = "shape";
+  Field size = of(Kind::Vector, "size", nullptr, "m", "full width and height");
+  size.required = true;
+  Field radius = positive("radius", nullptr, "m", "radius");
+  radius.required = true;
+  Field corners = of(Kind::Matrix, "vertices", nullptr, "m",
+                     "3 to 8 corners of a convex polygon, in body coordinates");
+  corners.required = true, corners.min_items = 3;
+  Field ends = of(Kind::Matrix, "vertices", nullptr, "m", "the two end points, body coordinates");
+  ends.required = true, ends.min_items = 2;
+  s.variants["box"] = {size};
+  s.variants["circle"] = {radius};
+  s.variants["polygon"] = {corners};
+  s.variants["edge"] = {ends, positive("radius", 0.01, "m", "half-thickness of the edge")};
+  Field pos = of(Kind::Vector, "position", nullptr, "m", "body origin in the scene");
+  pos.required = true;
+  s.fields = {of(Kind::String, "name", nullptr, "", "label in reports (default body N)"),
+              pos,
+              num("angle", 0.0, "deg", -inf, inf, "orientation"),
+              boolean("dynamic", false, "a prop that moves (true) or a static wall or obstacle"),
+              positive("density", 100.0, "kg/m^2", "areal density of a prop"),
+              of(Kind::Vector, "velocity", nullptr, "m/s", "initial velocity of a prop"),
+              num("ground_friction", 0.0, "", 0, 100, "Coulomb mu of a prop on the ground"),
+              num("linear_damping", 0.0, "1/s", 0, inf, "Box2D linear damping"),
+              num("angular_damping", 0.0, "1/s", 0, inf, "Box2D angular damping"),
+              num("friction", 0.3, "", 0, 100, "Box2D friction between rigid bodies"),
+              num("restitution", 0.0, "", 0, 1, "Box2D restitution between rigid bodies")};
+  return s;
+}
+
+Schema make_arena() {
+  Field lo = of(Kind::Vector, "min", nullptr, "m", "lower-left corner of the inside");
+  Field hi = of(Kind::Vector, "max", nullptr, "m", "upper-right corner of the inside");
+  lo.required = hi.required = true;
+  return schema("arena", {lo, hi, positive("thickness", 0.1, "m", "wall thickness")});
+}
+
+Schema make_contact() {
+  return schema("contact",
+                {positive("stiffness", 1e4, "N/m", "penalty stiffness per boundary vertex"),
+                 num("damping", 5.0, "N s/m", 0, inf, "normal damping per vertex"),
+                 num("friction", 0.0, "", 0, 100, "Coulomb mu between the body and rigid shapes"),
+                 positive("regularize", 0.01, "m/s", "speed below which that friction is viscous"),
+                 positive("margin", 0.005, "m", "broad-phase enlargement of each vertex's box")});
+}
+
+Schema make_rigid(const Schema& body, const Schema& arena, const Schema& contact) {
+  return schema("rigid",
+                {object("arena", arena, "four static walls around a rectangle", nullptr),
+                 objects("bodies", body, "static obstacles and dynamic props (Box2D)"),
+                 object("contact", contact, "penalty contact of boundary vertices with the bodies"),
+                 num("gravity", 9.81, "m/s^2", 0, 1000, "g of the props' ground friction")});
+}
+
+Schema make_snake() {
+  Field letter = of(Kind::String, "letter", nullptr, "", "glyph name in the glyph file");
+  letter.required = true;
+  Field place = of(Kind::Vector, "place", nullptr, "m",
+                   "where the body centre crawls to before it curls into the letter");
+  place.required = true;
+  return schema(
+      "snake",
+      {letter, place,
+       num("heading", nullptr, "deg", -inf, inf,
+           "tail-to-head direction at t = 0 (default: the one from which the pose comes out "
+           "upright)"),
+       of(Kind::Vector, "start", nullptr, "m",
+          "body centre at t = 0 (default: approach metres before the place along the heading); "
+          "with a start, the snake approaches along start -> place"),
+       positive("approach", 0.8, "m", "crawl distance when no start is given")});
+}
+
+Schema make_letters(const Schema& transfer, const Schema& snake) {
+  Field snakes = objects("snakes", snake, "one snake per letter");
+  snakes.required = true, snakes.min_items = 1;
+  return schema(
+      "letters",
+      {of(Kind::String, "glyphs", "glyphs.json", "",
+          "glyph file (single-stroke centrelines), relative to the scene file"),
+       snakes,
+       positive("length", 1.0, "m", "snake body: tail tip to head tip"),
+       positive("width", 0.08, "m", "full width of the middle of the body"),
+       positive("head_length", 0.08, "m", "rounded head taper"),
+       positive("tail_length", 0.3, "m", "tail taper"),
+       positive("tip_width", 0.01, "m", "width at both tips"),
+       integer("n_along", 60, 2, 100000, "cells along each body"),
+       integer("n_across", 6, 1, 100000, "cells across each body"),
+       num("offset", 0.4, "", 0, 1, "side splines at w = +-offset of the half-width", true, true),
+       num("from", 0.05, "", 0, 1, "side splines start along the body"),
+       num("to", 0.95, "", 0, 1, "side splines end along the body"),
+       integer("segments", 40, 2, 100000, "segments per side spline"),
+       positive("kappa", 3000.0, "N", "stiffness modulus of each side spline"),
+       object("transfer", transfer, "force transfer of the side splines",
+              json{{"scheme", "consistent"}, {"radius", 1.5}, {"radius_unit", "edges"}}),
+       positive("frequency", 1.0, "Hz", "crawl: wave frequency"),
+       num("amplitude", 0.2, "", 0, 1, "crawl: alpha goes down to 1 - amplitude", false, true),
+       positive("wavelength", 0.75, "m", "crawl: wavelength along the spline"),
+       num("steer_gain", 0.3, "1/rad", 0, 10,
+           "crawl: extra contraction per radian of heading error"),
+       num("max_steer", 0.1, "", 0, 1, "crawl: the steering contraction at most"),
+       positive("arrive", 0.1, "m", "distance to the place at which a snake starts curling"),
+       positive("blend", 1.5, "s", "time over which the crawl wave blends into the pose"),
+       num("max_crawl", 30.0, "s", 0, 1e6, "a snake curls at this time even if it has not arrived"),
+       positive("pose_tolerance", 0.05, "body widths", "pose controller: RMS error to stop at"),
+       integer("pose_iterations", 30, 1, 1000, "pose controller: static solves at most"),
+       num("alpha_min", 0.3, "", 0, 1, "pose controller: alpha at least", true)});
+}
+
 Schema make_friction() {
   return schema(
       "friction",
@@ -248,7 +358,9 @@ Schema make_figure() {
                         "a binding, b spline forces, c transfer, d update, all: the four-panel "
                         "Figure 2"),
                  t, choice("format", "png", kFormats, "file format"),
-                 size(json::array({1200, 0}), "PNG pixels, SVG/PDF points")});
+                 size(json::array({1200, 0}), "PNG pixels, SVG/PDF points"),
+                 of(Kind::Numbers, "window", nullptr, "m",
+                    "[x0, y0, x1, y1]: draw only this part of the scene (default: all of it)")});
 }
 
 Schema make_frames() {
@@ -333,25 +445,33 @@ const Schema& scene_schema() {
   static const Schema figure = make_figure(), frames = make_frames(), timelapse = make_timelapse(),
                       charts = make_charts();
   static const Schema friction = make_friction();
+  static const Schema rigid_body = make_rigid_body(), arena = make_arena(),
+                      contact = make_contact(), rigid = make_rigid(rigid_body, arena, contact);
+  static const Schema snake = make_snake(), letters = make_letters(transfer, snake);
   static const Schema integrator = make_integrator(),
                       outputs = make_outputs(figure, frames, timelapse, charts);
   static const Schema scene = [&] {
     Field dim = integer("dimension", 2, 2, 3, "2 (triangles) or 3 (tetrahedra)");
-    Field m = object("mesh", mesh, "the body", nullptr);
-    m.required = true;
+    Field m = object("mesh", mesh, "the body (required unless the scene has letters)", nullptr);
     Field grav = of(Kind::Vector, "gravity", nullptr, "m/s^2", "gravity (default zero)");
-    return schema("scene", {dim, m, object("material", material, "passive material"),
-                            objects("pins", pin, "vertices held at their rest position"),
-                            objects("loads", load, "constant nodal forces"), grav,
-                            objects("splines", spline, "activation splines"),
-                            object("integrator", integrator, "time integration"),
-                            object("friction", friction,
-                                   "anisotropic ground friction on every vertex (regularised "
-                                   "Coulomb; none when absent)",
-                                   nullptr),
-                            num("duration", 1.0, "s", 0, 1e6, "simulated time"),
-                            object("outputs", outputs, "what a run writes besides report.json"),
-                            of(Kind::String, "description", nullptr, "", "free text for people")});
+    return schema("scene",
+                  {dim, m, object("material", material, "passive material"),
+                   objects("pins", pin, "vertices held at their rest position"),
+                   objects("loads", load, "constant nodal forces"), grav,
+                   objects("splines", spline, "activation splines"),
+                   object("integrator", integrator, "time integration"),
+                   object("friction", friction,
+                          "anisotropic ground friction on every vertex (regularised "
+                          "Coulomb; none when absent)",
+                          nullptr),
+                   object("rigid", rigid, "a Box2D rigid world (2D; none when absent)", nullptr),
+                   object("letters", letters,
+                          "snakes that crawl and curl into letters (2D; generates the "
+                          "mesh and splines)",
+                          nullptr),
+                   num("duration", 1.0, "s", 0, 1e6, "simulated time"),
+                   object("outputs", outputs, "what a run writes besides report.json"),
+                   of(Kind::String, "description", nullptr, "", "free text for people")});
   }();
   return scene;
 }

@@ -59,21 +59,24 @@ struct Config {
 };
 
 const Config kConfigs[] = {
-    {"corotational-implicit", "co-rot. implicit",
+    {"corotational-implicit",
+     "co-rot.",
      "co-rotational material, implicit Euler, spline springs in the matrix (local Jacobian), "
      "dt = 1e-3 s, consistent transfer r = 0.03 m: re-assembled and re-factorised every step",
      true,
      0.03,
      {20, 40, 80, 160, 240},
      {10, 14, 20, 28, 40}},
-    {"linear-explicit-splines", "linear",
+    {"linear-explicit-splines",
+     "linear",
      "linear material, implicit Euler with explicit spline forces, dt = 1e-4 s, consistent "
      "transfer r = 0.03 m: factorised once, one elastic force evaluation and one solve per step",
      false,
      0.03,
      {20, 40, 80, 160, 240, 320},
      {10, 14, 20, 28, 40}},
-    {"linear-explicit-splines-r2edges", "linear, r = 2 edges",
+    {"linear-explicit-splines-r2edges",
+     "r = 2 edges",
      "as linear-explicit-splines, but the transfer radius is 2 mean edge lengths: bounded "
      "neighbourhoods (what the spline stage costs when r does not grow in vertices)",
      false,
@@ -183,7 +186,7 @@ void charts(const bench::Options& opt, const std::vector<std::vector<Row>>& rows
     for (int what = 0; what < 2; ++what) {
       const unsigned colour = render::chart_colour(int(2 * c + what));
       Line med;
-      med.label = std::string(kConfigs[c].label) + (what == 0 ? ": step" : ": spline stage");
+      med.label = std::string(kConfigs[c].label) + (what == 0 ? ": step" : ": spline");
       med.colour = colour;
       med.markers = true;
       med.dashed = what == 1;
@@ -228,7 +231,7 @@ void charts(const bench::Options& opt, const std::vector<std::vector<Row>>& rows
   }
   for (double pct : {1.0, 0.5}) {
     Line l;
-    l.label = pct == 1.0 ? "target 1% (paper: up to 1%)" : "paper: from 0.5%";
+    l.label = pct == 1.0 ? "target 1%" : "paper 0.5%";
     l.colour = pct == 1.0 ? 0x888888 : 0xBBBBBB;
     l.dashed = true;
     l.x = {vmin, vmax}, l.y = {pct, pct};
@@ -239,7 +242,7 @@ void charts(const bench::Options& opt, const std::vector<std::vector<Row>>& rows
   s.x_label = "mesh vertices";
   s.y_label = "share of the step [%]";
   s.log_x = s.log_y = true;
-  s.width = 1000, s.height = 550;
+  s.width = 1000, s.height = 650;
   render::render_chart(share, s, (dir / "spline_share.png").string());
   written.push_back("stages/spline_share.png");
 }

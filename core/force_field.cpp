@@ -13,6 +13,7 @@ GroundFriction<D>::GroundFriction(const Mesh<D>& mesh, const Eigen::VectorXd& ma
     throw Error("ground friction: mu_axial and mu_normal must be >= 0");
   if (!(opt_.regularize > 0)) throw Error("ground friction: regularize must be > 0 (m/s)");
   if (!(opt_.gravity >= 0)) throw Error("ground friction: gravity must be >= 0");
+  if (masses.size() != nv) throw Error("ground friction: give one mass per vertex");
   if (opt_.axis.cols() == 0) {
     opt_.axis.setZero(D, nv);
     opt_.axis.row(0).setOnes();
@@ -23,14 +24,24 @@ GroundFriction<D>::GroundFriction(const Mesh<D>& mesh, const Eigen::VectorXd& ma
     if (!(n > 0)) throw Error("ground friction: axis of vertex " + std::to_string(j) + " is zero");
     opt_.axis.col(j) /= n;
   }
+  if constexpr (D == 3) {
+    const double n = opt_.up.norm();
+    if (!(n > 0) || !opt_.up.allFinite())
+      throw Error("ground friction: up must be a non-zero vector");
+    opt_.up /= n;
+  }
   if (opt_.vertices.empty())
     for (int j = 0; j < nv; ++j) vertices_.push_back(j);
   else
     vertices_ = opt_.vertices;
   load_.resize(int(vertices_.size()));
+  std::vector<char> listed(size_t(nv), 0);
   for (int i = 0; i < int(vertices_.size()); ++i) {
     const int j = vertices_[i];
-    if (j < 0 || j >= nv) throw Error("ground friction: vertex " + std::to_string(j) + " does not exist");
+    if (j < 0 || j >= nv)
+      throw Error("ground friction: vertex " + std::to_string(j) + " does not exist");
+    if (listed[size_t(j)]++)
+      throw Error("ground friction: vertex " + std::to_string(j) + " is listed twice");
     load_[i] = masses[j] * opt_.gravity;
   }
   axis_ = opt_.axis;
@@ -52,12 +63,22 @@ void GroundFriction<D>::begin_step(const StepInfo& info, const Points& x, const 
   const double eps2 = opt_.regularize * opt_.regularize;
   for (int i = 0; i < int(vertices_.size()); ++i) {
     const int j = vertices_[i];
-    const Vec t = info.elasticity.rotation(Fsum[j]) * opt_.axis.col(j);
+    Vec t = info.elasticity.rotation(Fsum[j]) * opt_.axis.col(j);
+    // The ground plane's projector P (I in 2D); t is kept in the plane. mu_n acts on the rest of
+    // the plane: in 2D n n^T = I - t t^T, in 3D P - t t^T (nothing along up).
+    Mat P = Mat::Identity();
+    if constexpr (D == 3) {
+      P -= opt_.up * opt_.up.transpose();
+      t = P * t;
+    }
+    const double tn = t.norm();
+    // An axis standing straight up has no direction on the ground: isotropic mu_n there.
+    t = tn > 1e-12 ? Vec(t / tn) : Vec(Vec::Zero());
     axis_.col(j) = t;
     const Mat tt = t * t.transpose();
-    // mu_n across the axis: in 2D n n^T = I - t t^T; in 3D the whole complement of t.
-    const Mat A = opt_.mu_axial * tt + opt_.mu_normal * (Mat::Identity() - tt);
-    C_[i] = (load_[i] / std::sqrt(v.col(j).squaredNorm() + eps2)) * A;
+    const Mat A = opt_.mu_axial * tt + opt_.mu_normal * (P - tt);
+    // The sliding speed is the speed on the ground (all of |v| in 2D).
+    C_[i] = (load_[i] / std::sqrt((P * v.col(j)).squaredNorm() + eps2)) * A;
     dissipation_ += v.col(j).dot(C_[i] * v.col(j));
   }
 }

@@ -64,8 +64,11 @@ public:
 /// coefficient N mu / sqrt(|v|^2 + eps^2) is frozen at the start of each step (lagged), which
 /// makes the force linear in v within a step: implicit steps treat it exactly as a damping
 /// matrix C_j, always symmetric positive semi-definite, so the friction never injects energy.
-/// In 3D the same model acts in the plane normal to `up` (the ground), and only on vertices
-/// listed as touching it.
+/// In 3D the same model acts in the ground plane normal to `up`: t is the rotated axis projected
+/// onto that plane, n spans the rest of the plane, and there is no friction along `up` (the load
+/// is carried by the ground, not by friction); only vertices listed as touching the ground feel
+/// it; |v| is then the speed on the ground. (2D is the view from above: the whole plane is the
+/// ground.)
 template <int D> class GroundFriction : public ForceField<D> {
 public:
   using typename ForceField<D>::Points;
@@ -80,6 +83,9 @@ public:
     double regularize = 0.01;   ///< eps [m/s]
     Points axis;                ///< D x #V rest axis directions (unit); empty: +x everywhere
     std::vector<int> vertices;  ///< vertices on the ground; empty: all
+    /// 3D only: the ground's normal (normalised on construction), +y by default like the
+    /// scenes' gravity (0, -g, 0). Ignored in 2D.
+    Vec up = Vec::Unit(1);
   };
 
   GroundFriction(const Mesh<D>& mesh, const Eigen::VectorXd& masses, Options options);

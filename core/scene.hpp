@@ -4,6 +4,7 @@
 
 #include "core/simulation.hpp"
 
+#include <array>
 #include <functional>
 #include <memory>
 #include <string>
@@ -17,6 +18,8 @@ struct FigureOutput {
   std::vector<double> times;    ///< [s]; each drawn after round(t / dt) steps
   std::string format = "png";   ///< png | svg | pdf
   int width = 1200, height = 0; ///< pixels (PNG) or points; height 0: from the body's shape
+  /// Scene window drawn [x0, y0, x1, y1] (all zero: the whole scene), e.g. one snake of many.
+  std::array<double, 4> window{0, 0, 0, 0};
 };
 
 /// One image every k steps (step 0 included) into DIR/frames/, then a video and a flipbook.
@@ -72,6 +75,9 @@ template <int D> struct Scene {
   std::vector<std::function<std::shared_ptr<ForceField<D>>(const Simulation<D>&)>> fields;
   /// Called before every step, e.g. a controller that sets alpha (Simulation::set_alpha).
   std::function<void(Simulation<D>&)> control;
+  /// Extra report sections of a scene with a controller, as the text of a JSON object (core
+  /// writes no JSON; app merges it into report.json).
+  std::function<std::string(const Simulation<D>&)> report;
 };
 
 } // namespace actspline

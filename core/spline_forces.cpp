@@ -10,7 +10,11 @@ void spline_forces(const typename Simplex<D>::Points& P, const typename Simplex<
                    typename Simplex<D>::Points& f) {
   using Vec = typename Simplex<D>::Vec;
   const int n = int(s.l0.size());
-  f.setZero(D, n + 1);
+  f.resize(D, n + 1);
+  // f_i = a^{i-1}_i + a^i_i = a_{i-1} - a_i with a_i = a^i_{i+1}: each column is written once and
+  // a_{i-1} is carried in registers (no read-modify-write chain through f from one segment to
+  // the next). The same operations in the same order as accumulating into a zeroed f.
+  Vec prev = Vec::Zero();
   for (int i = 0; i < n; ++i) {
     const Vec d = P.col(i + 1) - P.col(i);
     const double l = d.norm();
@@ -18,9 +22,10 @@ void spline_forces(const typename Simplex<D>::Points& P, const typename Simplex<
     double mag = -s.k[i] * (l - alpha[i] * s.l0[i]);
     if (damped) mag -= s.c[i] * e.dot(V.col(i + 1) - V.col(i));
     const Vec a = mag * e; // a^i_{i+1}, eq. (4); a^i_i = -a, eq. (5)
-    f.col(i + 1) += a;
-    f.col(i) -= a;
+    f.col(i) = prev - a;
+    prev = a;
   }
+  f.col(n) = prev;
 }
 
 template <int D>

@@ -170,7 +170,7 @@ TEST_CASE("malformed JSON gives the file, line and column") {
 TEST_CASE("missing and conflicting fields") {
   json j = bar();
   j.erase("mesh");
-  CHECK(error_of(j) == "scene.json: /mesh: missing (object required)");
+  CHECK(error_of(j) == "scene.json: /mesh: required (a mesh, or letters that generate the bodies)");
   json k = bar();
   k["splines"][0]["k"] = 5.0;
   CHECK(error_of(k) ==

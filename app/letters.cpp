@@ -1,0 +1,423 @@
+#include "app/letters.hpp"
+
+#include "app/glyphs.hpp"
+#include "core/spatial_grid.hpp"
+#include "src2d/crawl.hpp"
+#include "src2d/pose.hpp"
+
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <map>
+#include <numbers>
+
+namespace actspline::app {
+
+namespace {
+
+using Vec2 = Eigen::Vector2d;
+
+double wrap(double a) { // to (-pi, pi]
+  while (a > std::numbers::pi) a -= 2 * std::numbers::pi;
+  while (a <= -std::numbers::pi) a += 2 * std::numbers::pi;
+  return a;
+}
+
+double smoothstep(double w) {
+  w = std::clamp(w, 0.0, 1.0);
+  return w * w * (3 - 2 * w);
+}
+
+// Distance from point p to segment ab.
+double segment_distance(const Vec2& p, const Vec2& a, const Vec2& b) {
+  const Vec2 ab = b - a;
+  const double L2 = ab.squaredNorm();
+  const double s = L2 > 0 ? std::clamp((p - a).dot(ab) / L2, 0.0, 1.0) : 0.0;
+  return (a + s * ab - p).norm();
+}
+
+// Proper intersection of segments ab and cd (touching counts).
+bool segments_meet(const Vec2& a, const Vec2& b, const Vec2& c, const Vec2& d) {
+  auto cross = [](const Vec2& u, const Vec2& v) { return u[0] * v[1] - u[1] * v[0]; };
+  const double d1 = cross(b - a, c - a), d2 = cross(b - a, d - a);
+  const double d3 = cross(d - c, a - c), d4 = cross(d - c, b - c);
+  if (d1 == 0 && d2 == 0) // collinear: do their extents overlap?
+    return std::max(std::min(a[0], b[0]), std::min(c[0], d[0])) <=
+               std::min(std::max(a[0], b[0]), std::max(c[0], d[0])) &&
+           std::max(std::min(a[1], b[1]), std::min(c[1], d[1])) <=
+               std::min(std::max(a[1], b[1]), std::max(c[1], d[1]));
+  return d1 * d2 <= 0 && d3 * d4 <= 0;
+}
+
+// Even-odd test: does p lie inside the closed outline made of the boundary edges E?
+bool inside(const Vec2& p, const Eigen::Matrix2Xd& X, const std::vector<std::array<int, 2>>& E) {
+  bool in = false;
+  for (const auto& e : E) {
+    const Vec2 a = X.col(e[0]), b = X.col(e[1]);
+    if ((a[1] > p[1]) != (b[1] > p[1]) &&
+        p[0] < a[0] + (p[1] - a[1]) * (b[0] - a[0]) / (b[1] - a[1]))
+      in = !in;
+  }
+  return in;
+}
+
+struct Snake {
+  std::string letter;
+  Vec2 start, place;
+  double heading0 = 0;       // [rad] at t = 0
+  Vec2 line = Vec2::UnitY(); // the snake approaches its place along this direction
+  int v0 = 0, v1 = 0;        // vertex range in the merged mesh
+  int left = 0, right = 0;
+  RowOperator<2> tracker; // centreline points p = tracker x
+  std::vector<std::array<int, 2>> boundary;
+  // Run state.
+  int phase = 0; // 0 crawling, 1 curling
+  double t_curl = -1, crawl_path = 0;
+  Vec2 com_start = Vec2::Zero(), com_last = Vec2::Zero(), com_at_curl = Vec2::Zero();
+  double min_distance = std::numeric_limits<double>::infinity();
+};
+
+struct Pose {
+  src2d::PoseResult result;
+  double seconds = 0;
+  Eigen::Matrix2Xd target; // the glyph's polyline (glyph units)
+  // The body heading (tail to head, at rest) from which the static pose shows the glyph
+  // upright: the static solve starts along +x, and there the glyph appears turned by
+  // tilt_static, so a body that starts curling with heading h shows it turned by tilt_static + h.
+  double tilt_static = 0, upright_heading = 0; // [rad]
+};
+
+// Turn of the glyph (as drawn in its file) onto a centreline c: the rotation of the rigid
+// alignment of the glyph, scaled to c's length, onto c [rad].
+double tilt(const Eigen::Matrix2Xd& glyph, const Eigen::Matrix2Xd& c) {
+  return src2d::align_arclength(src2d::scale_to_length(glyph, src2d::polyline_length(c)), c)
+      .transform.angle();
+}
+
+struct State {
+  std::vector<Snake> snakes;
+  std::map<std::string, Pose> poses;
+  src2d::CrawlWave wave;
+  double steer_gain = 0, max_steer = 0, arrive = 0, blend = 0, max_crawl = 0, alpha_floor = 0;
+  double lookahead = 0.2;
+  double width = 0;
+  long last_step = -1;
+  int distance_every = 10;
+};
+
+Vec2 com(const Simulation<2>& sim, const Snake& s) {
+  const auto& m = sim.elasticity().masses();
+  Vec2 c = Vec2::Zero();
+  double M = 0;
+  for (int j = s.v0; j < s.v1; ++j) c += m[j] * sim.x().col(j), M += m[j];
+  return c / M;
+}
+
+Eigen::Matrix2Xd centreline(const Simulation<2>& sim, const Snake& s) {
+  Eigen::Matrix2Xd p;
+  s.tracker.apply(sim.x(), p);
+  return p;
+}
+
+// Heading of the body: the chord of its centreline from u = 0.2 to u = 0.8 (the tips swing).
+double heading(const Simulation<2>& sim, const Snake& s) {
+  const Eigen::Matrix2Xd c = centreline(sim, s);
+  const int n = int(c.cols()) - 1;
+  const Vec2 d = c.col((4 * n) / 5) - c.col(n / 5);
+  return std::atan2(d[1], d[0]);
+}
+
+void update_distances(const Simulation<2>& sim, State& st) {
+  const auto& x = sim.x();
+  for (size_t a = 0; a < st.snakes.size(); ++a)
+    for (size_t b = 0; b < st.snakes.size(); ++b) {
+      if (a == b) continue;
+      // Distance between two outlines: the smallest vertex-to-edge distance either way.
+      double d = std::numeric_limits<double>::infinity();
+      for (const auto& ea : st.snakes[a].boundary)
+        for (const auto& eb : st.snakes[b].boundary)
+          d = std::min(d, segment_distance(x.col(ea[0]), x.col(eb[0]), x.col(eb[1])));
+      st.snakes[a].min_distance = std::min(st.snakes[a].min_distance, d);
+      st.snakes[b].min_distance = std::min(st.snakes[b].min_distance, d);
+    }
+}
+
+void control(Simulation<2>& sim, State& st) {
+  if (sim.steps() == 0 && st.last_step != -1) { // a new run of the same scene
+    for (auto& s : st.snakes)
+      s.phase = 0, s.t_curl = -1, s.crawl_path = 0,
+      s.min_distance = std::numeric_limits<double>::infinity();
+  }
+  if (sim.steps() == 0)
+    for (auto& s : st.snakes) s.com_start = s.com_last = com(sim, s);
+  st.last_step = sim.steps();
+  const double t = sim.time();
+  for (auto& s : st.snakes) {
+    const Vec2 c = com(sim, s);
+    if (s.phase == 0) s.crawl_path += (c - s.com_last).norm();
+    s.com_last = c;
+    const auto& L = sim.splines()[s.left];
+    const auto& R = sim.splines()[s.right];
+    Eigen::VectorXd aL = src2d::crawl_alpha(st.wave, src2d::Side::Left, t, L.s_mid);
+    Eigen::VectorXd aR = src2d::crawl_alpha(st.wave, src2d::Side::Right, t, R.s_mid);
+    if (s.phase == 0) {
+      // Steering: follow the line through the place along s.line (a carrot `lookahead` ahead of
+      // the centre's projection, never beyond the place), contracting the side towards which
+      // the carrot lies in proportion to the heading error (a turn to the left shortens the
+      // left side).
+      const double behind = (s.place - c).dot(s.line);
+      const Vec2 carrot = s.place - std::max(0.0, behind - st.lookahead) * s.line;
+      const Vec2 to = carrot - c;
+      const double err = wrap(std::atan2(to[1], to[0]) - heading(sim, s));
+      const double b = std::clamp(st.steer_gain * err, -st.max_steer, st.max_steer);
+      if (b > 0)
+        aL.array() -= b;
+      else
+        aR.array() += b;
+      if (behind < st.arrive || t >= st.max_crawl) {
+        s.phase = 1, s.t_curl = t, s.com_at_curl = c;
+      }
+    }
+    if (s.phase == 1) {
+      const auto& pose = st.poses.at(s.letter).result;
+      const double w = smoothstep((t - s.t_curl) / st.blend);
+      aL = (1 - w) * aL + w * pose.alpha_left;
+      aR = (1 - w) * aR + w * pose.alpha_right;
+    }
+    sim.set_alpha(s.left, aL.cwiseMax(st.alpha_floor).cwiseMin(1.0));
+    sim.set_alpha(s.right, aR.cwiseMax(st.alpha_floor).cwiseMin(1.0));
+  }
+  if (sim.steps() % st.distance_every == 0) update_distances(sim, st);
+}
+
+json pose_json(const Pose& p) {
+  const auto& r = p.result;
+  json h = json::array();
+  for (double e : r.rms_history) h.push_back(e);
+  return {{"converged", r.converged},
+          {"iterations", r.iterations},
+          {"rms_widths", r.rms},
+          {"max_widths", r.max},
+          {"rms_rest_widths", r.rms_rest},
+          {"max_rest_widths", r.max_rest},
+          {"rest_length", r.rest_length},
+          {"length", r.length},
+          {"alpha_left_min", r.alpha_left.minCoeff()},
+          {"alpha_right_min", r.alpha_right.minCoeff()},
+          {"static_solves", r.static_solves},
+          {"newton_iterations", r.newton_iterations},
+          {"rms_history_widths", h},
+          {"upright_heading_deg", p.upright_heading * 180 / std::numbers::pi},
+          {"seconds", p.seconds}};
+}
+
+std::string report(const Simulation<2>& sim, State& st) {
+  update_distances(sim, st);
+  json out = json::array();
+  for (const auto& s : st.snakes) {
+    const Pose& pose = st.poses.at(s.letter);
+    // The dynamic pose against the glyph, as the controller measures it: the target scaled to
+    // the simulated centreline's length and rigidly aligned onto it.
+    const Eigen::Matrix2Xd c = centreline(sim, s);
+    const double len = src2d::polyline_length(c);
+    const auto a = src2d::align_arclength(src2d::scale_to_length(pose.target, len), c);
+    // ... and against the controller's own equilibrium (how far friction and time left it).
+    const auto b = src2d::align_arclength(pose.result.centreline, c);
+    const double crawl_time = (s.phase == 1 ? s.t_curl : sim.time());
+    const Vec2 along = (s.place - s.com_start).normalized();
+    const Vec2 end = s.phase == 1 ? s.com_at_curl : s.com_last;
+    json j = {{"letter", s.letter},
+              {"spline_left", sim.splines()[s.left].name},
+              {"spline_right", sim.splines()[s.right].name},
+              {"pose_controller", pose_json(pose)},
+              {"final_pose",
+               {{"rms_widths", a.rms / st.width},
+                {"max_widths", a.max / st.width},
+                {"rms_vs_equilibrium_widths", b.rms / st.width},
+                {"tilt_deg", tilt(pose.target, c) * 180 / std::numbers::pi},
+                {"centreline_length", len}}},
+              {"crawl",
+               {{"arrived", s.phase == 1 && s.t_curl < st.max_crawl},
+                {"curl_time", s.t_curl},
+                {"crawl_time", crawl_time},
+                {"path_length", s.crawl_path},
+                {"mean_speed", crawl_time > 0 ? (end - s.com_start).dot(along) / crawl_time : 0.0},
+                {"distance_to_place_at_curl", (s.place - end).norm()}}},
+              {"min_distance_to_other_snakes", s.min_distance}};
+    out.push_back(j);
+  }
+  return json{{"snakes", out},
+              {"wave",
+               {{"frequency", st.wave.frequency},
+                {"amplitude", st.wave.amplitude},
+                {"wavelength", st.wave.wavelength},
+                {"wave_speed", st.wave.speed()}}}}
+      .dump();
+}
+
+} // namespace
+
+LettersSetup build_letters(const json& scene, const std::string& file, const Material& material) {
+  const json& L = scene["letters"];
+  const std::string ptr = "/letters";
+  auto st = std::make_shared<State>();
+
+  // One snake body, as the pose controller sees it; every snake is a rigid copy of it.
+  src2d::SnakePoseBody body;
+  body.shape.length = L["length"], body.shape.width = L["width"];
+  body.shape.head_length = L["head_length"], body.shape.tail_length = L["tail_length"];
+  body.shape.tip_width = L["tip_width"];
+  body.n_along = L["n_along"], body.n_across = L["n_across"];
+  body.material = material;
+  body.kappa = L["kappa"], body.offset = L["offset"];
+  body.from = L["from"], body.to = L["to"], body.segments = L["segments"];
+  const json& t = L["transfer"];
+  body.bind.scheme = t["scheme"] == "average"      ? Transfer::Average
+                     : t["scheme"] == "consistent" ? Transfer::Consistent
+                                                   : Transfer::Barycentric;
+  body.bind.radius = t["radius"];
+  body.bind.radius_in_edges = t["radius_unit"] == "edges";
+  body.bind.snap_outside = t["snap"];
+  if (!(body.from < body.to)) throw SceneError(file, ptr + "/to", "must be > from");
+  src2d::PoseProblem problem;
+  try {
+    problem = src2d::snake_pose_problem(body);
+  } catch (const Error& e) {
+    throw SceneError(file, ptr, e.what());
+  }
+  st->width = body.shape.width;
+  st->wave.frequency = L["frequency"], st->wave.amplitude = L["amplitude"];
+  st->wave.wavelength = L["wavelength"];
+  st->steer_gain = L["steer_gain"], st->max_steer = L["max_steer"];
+  st->arrive = L["arrive"], st->blend = L["blend"], st->max_crawl = L["max_crawl"];
+  const double alpha_min = L["alpha_min"];
+  st->alpha_floor = std::min(alpha_min, 1.0 - st->wave.amplitude - st->max_steer);
+  st->alpha_floor = std::max(st->alpha_floor, 0.05);
+
+  // Glyphs and poses (one controller, reused for every distinct letter).
+  const std::string glyph_file =
+      (std::filesystem::path(file).parent_path() / L["glyphs"].get<std::string>()).string();
+  const auto glyphs = read_glyphs(glyph_file);
+  src2d::PoseOptions po;
+  po.tolerance = L["pose_tolerance"], po.max_iterations = L["pose_iterations"];
+  po.alpha_min = alpha_min;
+  std::unique_ptr<src2d::PoseController> controller;
+  try {
+    controller = std::make_unique<src2d::PoseController>(problem);
+  } catch (const Error& e) {
+    throw SceneError(file, ptr, e.what());
+  }
+  const json& snakes = L["snakes"];
+  for (size_t k = 0; k < snakes.size(); ++k) {
+    const std::string letter = snakes[k]["letter"];
+    if (st->poses.count(letter)) continue;
+    const auto& glyph = [&]() -> const src2d::Glyph& {
+      try {
+        return find_glyph(glyphs, letter, glyph_file);
+      } catch (const SceneError& e) {
+        throw SceneError(file, ptr + "/snakes/" + std::to_string(k) + "/letter", e.what());
+      }
+    }();
+    Pose p;
+    const auto t0 = std::chrono::steady_clock::now();
+    try {
+      p.result = controller->solve(glyph, po);
+    } catch (const Error& e) {
+      throw SceneError(file, ptr + "/snakes/" + std::to_string(k) + "/letter",
+                       std::string("pose controller: ") + e.what());
+    }
+    p.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    p.target = glyph.polyline();
+    p.tilt_static = tilt(p.target, p.result.centreline);
+    p.upright_heading = wrap(-p.tilt_static);
+    st->poses.emplace(letter, std::move(p));
+  }
+
+  // The merged mesh: every snake's copy moved to its start.
+  const Mesh<2>& m0 = *problem.mesh;
+  const int nv = m0.n_vertices(), ne = m0.n_elements();
+  const int ns = int(snakes.size());
+  Eigen::Matrix2Xd X(2, nv * ns), axis(2, nv * ns);
+  Simplex<2>::Elements T(3, ne * ns);
+  Eigen::Matrix2Xd centre_rest = problem.centreline;
+  const Vec2 mid(0.5 * body.shape.length, 0.0); // body centre in the body's own frame
+  LettersSetup out;
+  std::vector<Eigen::Matrix2Xd> centrelines;
+  for (int k = 0; k < ns; ++k) {
+    const json& sj = snakes[k];
+    Snake s;
+    s.letter = sj["letter"];
+    s.place = Vec2(sj["place"][0].get<double>(), sj["place"][1].get<double>());
+    // Approach heading: the one from which the letter comes out upright (the pose's tilt
+    // undone), unless the scene gives one.
+    const double upright = st->poses.at(s.letter).upright_heading;
+    s.heading0 =
+        sj.contains("heading") ? sj["heading"].get<double>() * std::numbers::pi / 180 : upright;
+    s.line = Vec2(std::cos(s.heading0), std::sin(s.heading0));
+    s.start = sj.contains("start")
+                  ? Vec2(sj["start"][0].get<double>(), sj["start"][1].get<double>())
+                  : Vec2(s.place - sj["approach"].get<double>() * s.line);
+    if (sj.contains("start")) s.line = (s.place - s.start).normalized();
+    const Eigen::Matrix2d R = Eigen::Rotation2Dd(s.heading0).toRotationMatrix();
+    auto place = [&](const Eigen::Matrix2Xd& P) {
+      return Eigen::Matrix2Xd((R * (P.colwise() - mid)).colwise() + s.start);
+    };
+    X.middleCols(k * nv, nv) = place(m0.rest());
+    axis.middleCols(k * nv, nv) = (R * Vec2::UnitX()).replicate(1, nv);
+    T.middleCols(k * ne, ne) = m0.elements().array() + k * nv;
+    s.v0 = k * nv, s.v1 = (k + 1) * nv;
+    for (const auto& e : m0.boundary_facets()) s.boundary.push_back({e[0] + k * nv, e[1] + k * nv});
+    for (int side = 0; side < 2; ++side) {
+      SplineSpec<2> sp = problem.spec.splines[side == 0 ? problem.left : problem.right];
+      sp.name = s.letter + (side == 0 ? " left" : " right");
+      sp.points = place(sp.points);
+      sp.activation.kind = Activation::Kind::External;
+      (side == 0 ? s.left : s.right) = int(out.splines.size());
+      out.splines.push_back(std::move(sp));
+    }
+    centrelines.push_back(place(centre_rest));
+    st->snakes.push_back(std::move(s));
+  }
+  try {
+    out.mesh = std::make_shared<const Mesh<2>>(X, T);
+  } catch (const Error& e) {
+    throw SceneError(file, ptr + "/snakes", e.what());
+  }
+  // Bodies must not overlap at rest (one would bind the other's splines and friction).
+  for (int k = 0; k < ns; ++k)
+    for (int a = k + 1; a < ns; ++a) {
+      const auto& A = st->snakes[k];
+      const auto& B = st->snakes[a];
+      bool meet = inside(X.col(B.v0), X, A.boundary) || inside(X.col(A.v0), X, B.boundary);
+      for (size_t i = 0; i < A.boundary.size() && !meet; ++i)
+        for (const auto& eb : B.boundary)
+          if (segments_meet(X.col(A.boundary[i][0]), X.col(A.boundary[i][1]), X.col(eb[0]),
+                            X.col(eb[1]))) {
+            meet = true;
+            break;
+          }
+      if (meet)
+        throw SceneError(file, ptr + "/snakes/" + std::to_string(a) + "/start",
+                         "snake " + std::to_string(a) + " overlaps snake " + std::to_string(k) +
+                             " at rest; move its start");
+    }
+  {
+    const SpatialGrid<2> grid(*out.mesh);
+    BindOptions bary;
+    bary.scheme = Transfer::Barycentric;
+    bary.snap_outside = true;
+    for (int k = 0; k < ns; ++k) {
+      auto& s = st->snakes[k];
+      s.tracker = bind<2>(*out.mesh, grid, centrelines[k], bary, s.letter + " centreline").B;
+    }
+  }
+  out.axis = axis;
+  out.control = [st](Simulation<2>& sim) { control(sim, *st); };
+  out.report = [st](const Simulation<2>& sim) { return report(sim, *st); };
+  return out;
+}
+
+} // namespace actspline::app
