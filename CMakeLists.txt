@@ -12,7 +12,10 @@ endif()
 option(ACTSPLINE_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
 add_compile_options(-Wall -Wextra)
 if(ACTSPLINE_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  # -O1: a Debug build (assertions on, debug info) that still runs Eigen fast enough for the
+  # whole suite to fit in CI; the sanitizers see the same code paths.
+  add_compile_options(-O1 -fsanitize=address,undefined -fno-omit-frame-pointer
+                      -fno-sanitize-recover=all)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
