@@ -33,9 +33,7 @@ public:
   /// Short name for reports ("ground_friction", "rigid_world").
   virtual const char* name() const = 0;
   /// Once per step, before any force evaluation, with the state (x, v) at the start of the step.
-  virtual void begin_step(const StepInfo&, const Points& x, const Points& v) {
-    (void)x, (void)v;
-  }
+  virtual void begin_step(const StepInfo&, const Points& x, const Points& v) { (void)x, (void)v; }
   /// F += f(x, v) (D x #V).
   virtual void add_forces(const Points& x, const Points& v, Points& F) const = 0;
   /// True if the field has per-vertex Jacobian blocks; then K[j] += -df_j/dx_j and
@@ -77,12 +75,12 @@ public:
   using Vec = typename Simplex<D>::Vec;
 
   struct Options {
-    double mu_axial = 0.1;      ///< mu_t along the body axis [-]
-    double mu_normal = 0.3;     ///< mu_n across it [-]
-    double gravity = 9.81;      ///< g of the normal load [m/s^2]
-    double regularize = 0.01;   ///< eps [m/s]
-    Points axis;                ///< D x #V rest axis directions (unit); empty: +x everywhere
-    std::vector<int> vertices;  ///< vertices on the ground; empty: all
+    double mu_axial = 0.1;     ///< mu_t along the body axis [-]
+    double mu_normal = 0.3;    ///< mu_n across it [-]
+    double gravity = 9.81;     ///< g of the normal load [m/s^2]
+    double regularize = 0.01;  ///< eps [m/s]
+    Points axis;               ///< D x #V rest axis directions (unit); empty: +x everywhere
+    std::vector<int> vertices; ///< vertices on the ground; empty: all
     /// 3D only: the ground's normal (normalised on construction), +y by default like the
     /// scenes' gravity (0, -g, 0). Ignored in 2D.
     Vec up = Vec::Unit(1);
