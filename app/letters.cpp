@@ -1,6 +1,7 @@
 #include "app/letters.hpp"
 
 #include "app/glyphs.hpp"
+#include "app/scene_io.hpp"
 #include "core/spatial_grid.hpp"
 #include "src2d/crawl.hpp"
 #include "src2d/pose.hpp"
@@ -274,13 +275,7 @@ LettersSetup build_letters(const json& scene, const std::string& file, const Mat
   body.material = material;
   body.kappa = L["kappa"], body.offset = L["offset"];
   body.from = L["from"], body.to = L["to"], body.segments = L["segments"];
-  const json& t = L["transfer"];
-  body.bind.scheme = t["scheme"] == "average"      ? Transfer::Average
-                     : t["scheme"] == "consistent" ? Transfer::Consistent
-                                                   : Transfer::Barycentric;
-  body.bind.radius = t["radius"];
-  body.bind.radius_in_edges = t["radius_unit"] == "edges";
-  body.bind.snap_outside = t["snap"];
+  body.bind = bind_options(L["transfer"]);
   if (!(body.from < body.to)) throw SceneError(file, ptr + "/to", "must be > from");
   src2d::PoseProblem problem;
   try {

@@ -448,6 +448,17 @@ bool present(const json& j, const char* key) {
 
 } // namespace
 
+BindOptions bind_options(const json& t) {
+  BindOptions b;
+  b.scheme = t["scheme"] == "average"      ? Transfer::Average
+             : t["scheme"] == "consistent" ? Transfer::Consistent
+                                           : Transfer::Barycentric;
+  b.radius = t["radius"];
+  b.radius_in_edges = t["radius_unit"] == "edges";
+  b.snap_outside = t["snap"];
+  return b;
+}
+
 template <int D> Scene<D> build_scene(const json& j, const std::string& file) {
   Scene<D> sc;
   sc.name = std::filesystem::path(file).stem().string();
@@ -522,13 +533,7 @@ template <int D> Scene<D> build_scene(const json& j, const std::string& file) {
     ss.raw = raw;
     ss.kappa = s.value("kappa", 1000.0), ss.eta = s.value("eta", 0.0);
     ss.k = s.value("k", 0.0), ss.c = s.value("c", 0.0);
-    const json& t = s["transfer"];
-    ss.bind.scheme = t["scheme"] == "average"      ? Transfer::Average
-                     : t["scheme"] == "consistent" ? Transfer::Consistent
-                                                   : Transfer::Barycentric;
-    ss.bind.radius = t["radius"];
-    ss.bind.radius_in_edges = t["radius_unit"] == "edges";
-    ss.bind.snap_outside = t["snap"];
+    ss.bind = bind_options(s["transfer"]);
     ss.activation = make_activation(s["activation"], file, ptr + "/activation");
     ss.inactive =
         s["inactive"] == "off" ? SplineSpec<D>::Inactive::Off : SplineSpec<D>::Inactive::Spring;

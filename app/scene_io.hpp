@@ -22,6 +22,9 @@ int resolve(json& scene, const std::string& file);
 /// JSON pointer of the offending field (a spline outside the mesh, an inverted element, ...).
 template <int D> Scene<D> build_scene(const json& scene, const std::string& file);
 
+/// The binding options of a resolved "transfer" object (scheme, radius, unit, snap).
+BindOptions bind_options(const json& transfer);
+
 /// Builds the Simulation of a scene (binding happens here), mapping core errors to SceneError.
 template <int D> Simulation<D> make_simulation(const Scene<D>& scene, const std::string& file);
 
