@@ -14,8 +14,8 @@ add_compile_options(-Wall -Wextra)
 if(ACTSPLINE_SANITIZE)
   # -O1: a Debug build (assertions on, debug info) that still runs Eigen fast enough for the
   # whole suite to fit in CI; the sanitizers see the same code paths.
-  # -Wmaybe-uninitialized is not reliable under the sanitizers' instrumentation (GCC's manual
-  # says so): at -O1 it flags libstdc++'s own std::function inside <regex>.
+  # With this instrumentation at -O1, GCC 12's -Wmaybe-uninitialized flags libstdc++'s own
+  # std::function inside <regex> (used by two tests); the Release build is clean without it.
   add_compile_options(-O1 -fsanitize=address,undefined -fno-omit-frame-pointer
                       -fno-sanitize-recover=all -Wno-maybe-uninitialized)
   add_link_options(-fsanitize=address,undefined)
