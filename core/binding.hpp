@@ -32,7 +32,7 @@ constexpr const char* name(Transfer t) {
 }
 
 /// A sparse row operator with rows that sum to 1: row i lists (vertex, weight) pairs.
-/// It maps vertex fields to spline-point fields (apply) and back (apply_transpose).
+/// It maps vertex fields to spline-point fields (apply) and forces back (add_transpose).
 template <int D> struct RowOperator {
   using Points = typename Simplex<D>::Points;
   std::vector<int> offset{0}; ///< row i is entries offset[i] .. offset[i+1]
@@ -42,6 +42,8 @@ template <int D> struct RowOperator {
   int rows() const { return int(offset.size()) - 1; }
   /// out.col(i) = sum_j w_ij X.col(j). out: D x rows.
   void apply(const Points& X, Points& out) const;
+  /// apply to two fields in one pass over the operator (positions and velocities).
+  void apply_pair(const Points& X, Points& out_x, const Points& V, Points& out_v) const;
   /// F.col(j) += sum_i w_ij f.col(i). F: D x #V.
   void add_transpose(const Points& f, Points& F) const;
   /// The scalar (rows x n_vertices) matrix; act on each coordinate separately.

@@ -194,13 +194,18 @@ void Simulation<D>::compute_spline_forces(const Points& x, const Points& v, doub
     }
     {
       ACTSPLINE_STAGE(kSplineForces);
-      s.binding.B.apply(x, s.p); // the spline moves with the mesh: p = B x
-      if (s.damped) s.binding.B.apply(v, s.vp);
+      // The spline moves with the mesh: p = B x, v_p = B v.
+      if (s.damped)
+        s.binding.B.apply_pair(x, s.p, v, s.vp);
+      else
+        s.binding.B.apply(x, s.p);
       spline_forces<D>(s.p, s.vp, s.coef, s.alpha, s.damped, s.f);
     }
     {
       ACTSPLINE_STAGE(kTransfer);
-      s.binding.W.add_transpose(s.f, F); // F_act = W^T f
+      // F_act = W^T f. When W = B (barycentric, consistent) the operator B just read is still in
+      // cache: reading W's identical copy instead would fetch the same weights again.
+      (s.binding.same_operator ? s.binding.B : s.binding.W).add_transpose(s.f, F);
     }
   }
 }
@@ -506,9 +511,15 @@ template <int D> void Simulation<D>::step_static() {
 template <int D> void Simulation<D>::check(const char* stage, const Points& x_good) const {
   // A diverging explicit step can grow for a long time before it overflows: a vertex farther
   // than 100 body sizes from its rest position counts as diverged too.
-  const double size = (mesh_->upper() - mesh_->lower()).norm();
+  // One pass over x and v (this runs every step): NaN fails every comparison, so a NaN in x
+  // fails the distance test and v - v == 0 holds only for finite v.
+  const double bound = 100 * (mesh_->upper() - mesh_->lower()).norm();
+  const double *x = x_.data(), *r = mesh_->rest().data(), *v = v_.data();
+  bool ok = true;
+  for (Eigen::Index k = 0; k < x_.size(); ++k)
+    ok &= (std::abs(x[k] - r[k]) <= bound) & (v[k] - v[k] == 0);
+  if (ok) return;
   const bool finite = x_.allFinite() && v_.allFinite();
-  if (finite && (x_ - mesh_->rest()).cwiseAbs().maxCoeff() <= 100 * size) return;
   std::ostringstream os;
   os << "step " << steps_ + 1 << " (t = " << t_ + spec_.dt << " s): stage " << stage
      << (finite ? " moved a vertex more than 100 body sizes (diverging)"
@@ -537,7 +548,9 @@ template <int D> void Simulation<D>::fail(const std::string& what, const Points&
 }
 
 template <int D> void Simulation<D>::step() {
-  const Points x_good = x_, v_good = v_;
+  x_good_ = x_, v_good_ = v_; // the state to restore if the step fails (storage reused)
+  const Points& x_good = x_good_;
+  const Points& v_good = v_good_;
   const bool implicit = spec_.integrator != Integrator::SymplecticEuler;
   try {
     if (!fields_.empty()) {

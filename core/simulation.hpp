@@ -75,7 +75,7 @@ template <int D> struct SimulationSpec {
   /// |M (v1 - v) - h f(x + h v1, v1)|, halving it up to 7 times until the norm decreases. Costs
   /// one force evaluation per trial (and one more per step); off: the plain steps.
   bool newton_line_search = false;
-  int static_iterations = 50;     ///< static: Newton steps at most per solve
+  int static_iterations = 50; ///< static: Newton steps at most per solve
   /// Implicit Euler: include the spline springs in the system matrix through W^T H B (stable for
   /// stiff splines; the matrix then changes every step). Static solves always include them.
   bool implicit_splines = true;
@@ -243,6 +243,7 @@ private:
   std::vector<std::shared_ptr<ForceField<D>>> fields_;
   std::vector<typename S::Mat> field_K_, field_C_; // per-vertex Jacobian blocks of the fields
   bool field_jacobians_ = false;                   // some field has blocks this step
+  Points x_good_, v_good_; // the state at the start of the current step (restored on failure)
   // Energy guard: the state at the last passed check (what a failed run keeps) and the bound.
   Points x_checked_, v_checked_;
   double t_checked_ = 0;

@@ -18,10 +18,10 @@ void spline_forces(const typename Simplex<D>::Points& P, const typename Simplex<
   for (int i = 0; i < n; ++i) {
     const Vec d = P.col(i + 1) - P.col(i);
     const double l = d.norm();
-    const Vec e = d / l;
+    const double inv_l = 1.0 / l; // e = d / l: one division per segment, not one per component
     double mag = -s.k[i] * (l - alpha[i] * s.l0[i]);
-    if (damped) mag -= s.c[i] * e.dot(V.col(i + 1) - V.col(i));
-    const Vec a = mag * e; // a^i_{i+1}, eq. (4); a^i_i = -a, eq. (5)
+    if (damped) mag -= s.c[i] * inv_l * d.dot(V.col(i + 1) - V.col(i));
+    const Vec a = (mag * inv_l) * d; // a^i_{i+1} = mag e, eq. (4); a^i_i = -a, eq. (5)
     f.col(i) = prev - a;
     prev = a;
   }

@@ -289,3 +289,45 @@ TEST_CASE_TEMPLATE("transfer W^T f preserves total force, and with B = W also mo
     }
   }
 }
+
+TEST_CASE_TEMPLATE("the fast loops apply, apply_pair and add_transpose are the sparse products", T,
+                   D2, D3) {
+  // The spline stage's kernels (two partial sums per row, two fields per pass, SSE2 in 2D)
+  // against Eigen's sparse matrix with the same entries, coordinate by coordinate: rows of
+  // odd and even length (barycentric D+1, and neighbourhoods of any size) and both fields.
+  constexpr int D = T::value;
+  const auto mesh = body<D>();
+  const SpatialGrid<D> grid(*mesh);
+  const test::Points<D> P = curve<D>();
+  const test::Points<D> x = test::random_field<D>(mesh->n_vertices(), 3, 1.0);
+  const test::Points<D> v = test::random_field<D>(mesh->n_vertices(), 4, 2.0);
+  const test::Points<D> f = test::random_field<D>(P.cols(), 5, 10.0);
+  for (Transfer scheme : kSchemes) {
+    CAPTURE(std::string(name(scheme)));
+    BindOptions opt;
+    opt.scheme = scheme;
+    opt.radius = 2.5;
+    const Binding<D> b = bind(*mesh, grid, P, opt, "curve");
+    bool odd = false, even = false;
+    for (int i = 0; i < b.W.rows(); ++i)
+      ((b.W.offset[i + 1] - b.W.offset[i]) % 2 ? odd : even) = true;
+    CHECK((scheme == Transfer::Barycentric || (odd && even)));
+    for (const RowOperator<D>* op : {&b.B, &b.W}) {
+      const auto M = op->matrix(mesh->n_vertices());
+      test::Points<D> px, pv, qx, qv;
+      op->apply(x, px);
+      op->apply_pair(x, qx, v, qv);
+      const test::Points<D> ex = (M * x.transpose()).transpose();
+      const test::Points<D> ev = (M * v.transpose()).transpose();
+      CHECK((px - ex).cwiseAbs().maxCoeff() <= 1e-14 * x.cwiseAbs().maxCoeff());
+      CHECK((qx - ex).cwiseAbs().maxCoeff() <= 1e-14 * x.cwiseAbs().maxCoeff());
+      CHECK((qv - ev).cwiseAbs().maxCoeff() <= 1e-14 * v.cwiseAbs().maxCoeff());
+      test::Points<D> F = test::Points<D>::Constant(D, mesh->n_vertices(), 0.5);
+      op->add_transpose(f, F);
+      const test::Points<D> eF =
+          (M.transpose() * f.transpose()).transpose() +
+          test::Points<D>::Constant(D, mesh->n_vertices(), 0.5); // it adds to F
+      CHECK((F - eF).cwiseAbs().maxCoeff() <= 1e-13 * f.cwiseAbs().maxCoeff());
+    }
+  }
+}
