@@ -3,16 +3,16 @@
 // that follow from the rows they name, charts that exist). Never a timing.
 #include <doctest/doctest.h>
 
+#include "tests/bench_quick.hpp"
+
 #include <nlohmann/json.hpp>
 
 #include <cmath>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <set>
 #include <string>
-#include <unistd.h>
 #include <vector>
 
 using json = nlohmann::json;
@@ -20,21 +20,10 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// Runs `actspline bench --quick --only accuracy` once and keeps its output for every test case.
+// The output of `actspline bench --quick --only accuracy`, run once for every test case.
 const json& quick_output(fs::path* dir_out = nullptr) {
-  static const fs::path dir =
-      fs::temp_directory_path() / ("actspline_test_bench_accuracy_" + std::to_string(getpid()));
+  static const fs::path dir = actspline::test::bench_quick_dir("accuracy");
   static const json out = [] {
-    fs::remove_all(dir);
-    const std::string cmd = std::string("\"") + ACTSPLINE_BINARY +
-                            "\" bench --quick --only accuracy --out \"" + dir.string() + "\" > \"" +
-                            (dir.string() + ".log") + "\" 2>&1";
-    const int rc = std::system(cmd.c_str());
-    if (rc != 0) {
-      std::ifstream log(dir.string() + ".log");
-      const std::string text((std::istreambuf_iterator<char>(log)), {});
-      FAIL("bench failed (" << rc << "): " << text);
-    }
     std::ifstream in(dir / "accuracy.json");
     REQUIRE(in.good());
     return json::parse(in);
@@ -91,9 +80,12 @@ TEST_CASE("accuracy quick: each scene has a lesson default row and a valid refer
     const json& row = *byid.at(d["id"].get<int>());
     CHECK(row["is_default"] == true);
     CHECK(row["scene"] == s["name"]);
-    // The lessons' own settings (lesson 01 and 02 both step implicit Euler at 1 ms).
-    CHECK(row["settings"]["integrator"] == "implicit-euler");
-    CHECK(row["settings"]["dt"].get<double>() == doctest::Approx(1e-3));
+    // The lesson's own settings, as its scene file gives them.
+    std::ifstream lesson(fs::path(ACTSPLINE_SOURCE_DIR) / s["scene"].get<std::string>());
+    REQUIRE(lesson.good());
+    const json scene = json::parse(lesson);
+    CHECK(row["settings"]["integrator"] == scene["integrator"]["type"]);
+    CHECK(row["settings"]["dt"].get<double>() == scene["integrator"]["dt"].get<double>());
     CHECK(finite_positive(s["reference"]["time_per_simulated_second"]));
     CHECK(s["reference"]["vertices"].get<int>() >= row["vertices"].get<int>());
   }

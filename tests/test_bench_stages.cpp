@@ -7,10 +7,8 @@
 
 #include "app/schema.hpp"
 #include "core/simulation.hpp"
+#include "tests/bench_quick.hpp"
 #include "tests/support.hpp"
-
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -28,24 +26,9 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// The output of `actspline bench --quick --only stages,skips`, run once for every test case.
 const fs::path& out_dir() {
-  static const fs::path dir =
-      fs::temp_directory_path() / ("actspline_test_bench_stages_" + std::to_string(::getpid()));
-  return dir;
-}
-
-// Runs the quick suites once per test binary; returns the exit status.
-int run_quick_bench() {
-  static const int status = [] {
-    fs::remove_all(out_dir());
-    const std::string cmd =
-        std::string(ACTSPLINE_BINARY) + " bench --quick --only stages,skips --out " +
-        out_dir().string() + " >" +
-        (fs::temp_directory_path() / "actspline_bench_out.txt").string() + " 2>&1";
-    const int st = std::system(cmd.c_str());
-    return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  }();
-  return status;
+  return test::bench_quick_dir("stages,skips");
 }
 
 json read(const std::string& name) {
@@ -67,7 +50,6 @@ void check_quartiles(const json& q, const std::string& what) {
 } // namespace
 
 TEST_CASE("bench --quick stages: Figure 4 shape, ordered quartiles, share = spline / step") {
-  REQUIRE(run_quick_bench() == 0);
   const json j = read("stages.json");
   CHECK(j.at("benchmark") == "stages");
   CHECK(j.at("quick") == true);
@@ -123,7 +105,6 @@ TEST_CASE("bench --quick stages: Figure 4 shape, ordered quartiles, share = spli
 }
 
 TEST_CASE("bench --quick skips: every skip measured, identical results where required") {
-  REQUIRE(run_quick_bench() == 0);
   const json j = read("skips.json");
   CHECK(j.at("benchmark") == "skips");
   std::map<std::string, json> by_name;
