@@ -51,6 +51,17 @@ public:
                         const Points& v1) {
     (void)x0, (void)v0, (void)x1, (void)v1;
   }
+  /// Energy the field holds in a state of its own (a rigid world: the bodies' kinetic energy and
+  /// the contact springs' stored energy at mesh positions x) [J]. The energy guard adds it to the
+  /// body's energy, so a fast prop does not count as energy from nowhere when it hits the body.
+  virtual double energy(const Points& x) const {
+    (void)x;
+    return 0;
+  }
+  /// The energy guard keeps the state of its last passed check and rolls back to it on failure:
+  /// a field with a state of its own saves it here (checkpoint) and returns to it (restore).
+  virtual void checkpoint() {}
+  virtual void restore() {}
 };
 
 /// Anisotropic ground friction, regularised Coulomb (a body seen from above, lying on the

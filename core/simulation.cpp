@@ -159,6 +159,10 @@ template <int D> void Simulation<D>::set_alpha(int s, const Eigen::VectorXd& alp
 template <int D> void Simulation<D>::add_force_field(std::shared_ptr<ForceField<D>> field) {
   if (!field) throw Error("add_force_field: null field");
   fields_.push_back(std::move(field));
+  // What the field holds at the start (a prop thrown at the body) is initial energy too.
+  const double E = total_energy();
+  if (std::isfinite(E)) energy0_ = std::max(energy0_, E);
+  fields_.back()->checkpoint();
   field_K_.assign(x_.cols(), S::Mat::Zero());
   field_C_.assign(x_.cols(), S::Mat::Zero());
 }
@@ -175,7 +179,7 @@ template <int D> void Simulation<D>::set_state(const Points& x, const Points& v)
   factor_valid_ = factor_valid_ && elastic_.is_linear();
   // The energy guard's "initial energy" includes a state given here (a body released squashed
   // or moving would otherwise trip the automatic bound at once).
-  const double E = kinetic_energy() + elastic_energy() + spline_energy();
+  const double E = total_energy();
   if (std::isfinite(E)) energy0_ = std::max(energy0_, E);
 }
 
@@ -615,10 +619,11 @@ template <int D> void Simulation<D>::check_energy() {
           0.5 * (s.coef.k.array() * ((1 - s.alpha.array()) * s.coef.l0.array()).square()).sum();
   capacity_max_ = std::max(capacity_max_, capacity);
   ++timing_.guard_checks;
-  const double E = kinetic_energy() + elastic_energy() + spline_energy();
+  const double E = total_energy();
   const double limit = energy_limit();
   if (std::isfinite(E) && E <= limit) {
     x_checked_ = x_, v_checked_ = v_, t_checked_ = t_, steps_checked_ = steps_;
+    for (const auto& f : fields_) f->checkpoint();
     return;
   }
   std::ostringstream os;
@@ -627,6 +632,7 @@ template <int D> void Simulation<D>::check_energy() {
   const Points x_bad = x_;
   // Keep the last state that passed the guard: that is what a failed run writes to disk.
   x_ = x_checked_, v_ = v_checked_, t_ = t_checked_, steps_ = steps_checked_;
+  for (const auto& f : fields_) f->restore();
   fail(os.str(), x_bad.allFinite() ? x_bad : x_);
 }
 
@@ -640,6 +646,12 @@ template <int D> typename Simulation<D>::Points Simulation<D>::activation_forces
   Points F = Points::Zero(D, x_.cols());
   for (const auto& s : splines_) s.binding.W.add_transpose(s.f, F);
   return F;
+}
+
+template <int D> double Simulation<D>::total_energy() const {
+  double E = kinetic_energy() + elastic_energy() + spline_energy();
+  for (const auto& f : fields_) E += f->energy(x_);
+  return E;
 }
 
 template <int D> double Simulation<D>::kinetic_energy() const {

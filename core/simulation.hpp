@@ -161,6 +161,9 @@ public:
   double kinetic_energy() const;
   double elastic_energy() const { return elastic_.energy(x_); }
   double spline_energy() const;
+  /// kinetic + elastic + spline energy, plus what the force fields hold (ForceField::energy):
+  /// what the energy guard checks [J].
+  double total_energy() const;
   Vec linear_momentum() const;
   /// z-component in 2D (size 1), vector in 3D (size 3), about the origin.
   Eigen::VectorXd angular_momentum() const;

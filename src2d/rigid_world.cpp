@@ -209,6 +209,14 @@ struct RigidWorld::Impl {
   b2Body* ground = nullptr;
   std::vector<b2Body*> bodies;
 
+  struct Saved {
+    b2Vec2 position;
+    float angle;
+    b2Vec2 velocity;
+    float angular_velocity;
+  };
+  std::vector<Saved> saved; // checkpoint(), one per body
+
   b2Vec2 to_b2(const Vec& p) const { return b2Vec2(float(s * p.x()), float(s * p.y())); }
   Vec from_b2(const b2Vec2& p) const { return Vec(double(p.x), double(p.y)) / s; }
 };
@@ -533,6 +541,42 @@ std::vector<RigidWorld::BodyView> RigidWorld::bodies() const {
   std::vector<BodyView> out;
   for (int i = 0; i < n_bodies(); ++i) out.push_back(body(i));
   return out;
+}
+
+double RigidWorld::energy(const Points& x) const {
+  double E = 0;
+  for (int i = 0; i < n_bodies(); ++i)
+    if (specs_[size_t(i)].dynamic) {
+      const BodyView b = body(i);
+      E += 0.5 * (b.mass * b.velocity.squaredNorm() +
+                  b.inertia * b.angular_velocity * b.angular_velocity);
+    }
+  for (const Frozen& c : frozen_) {
+    const double g = c.g0 + c.n.dot(x.col(c.vertex) - c.x0);
+    if (g < 0) E += 0.5 * spec_.contact.stiffness * g * g;
+  }
+  return E;
+}
+
+void RigidWorld::checkpoint() {
+  if (!impl_) return;
+  impl_->saved.clear();
+  for (const b2Body* b : impl_->bodies)
+    impl_->saved.push_back(
+        {b->GetPosition(), b->GetAngle(), b->GetLinearVelocity(), b->GetAngularVelocity()});
+}
+
+void RigidWorld::restore() {
+  if (!impl_ || impl_->saved.size() != impl_->bodies.size()) return;
+  for (size_t i = 0; i < impl_->bodies.size(); ++i) {
+    b2Body* b = impl_->bodies[i];
+    const auto& s = impl_->saved[i];
+    b->SetTransform(s.position, s.angle);
+    b->SetLinearVelocity(s.velocity);
+    b->SetAngularVelocity(s.angular_velocity);
+  }
+  frozen_.clear();
+  contacts_.clear();
 }
 
 RigidWorld::Vec RigidWorld::linear_momentum() const {

@@ -145,6 +145,12 @@ public:
                             std::vector<Mat>& C) const override;
   void end_step(const StepInfo& info, const Points& x0, const Points& v0, const Points& x1,
                 const Points& v1) override;
+  /// Kinetic energy of the dynamic bodies plus k_c / 2 (linearised penetration)^2 of this step's
+  /// contacts at mesh positions x [J].
+  double energy(const Points& x) const override;
+  /// Saves / restores every body's position, angle and velocities (the energy guard's rollback).
+  void checkpoint() override;
+  void restore() override;
 
   // --- Read-only views (scene units) ---
   const RigidWorldSpec& spec() const { return spec_; }

@@ -492,3 +492,69 @@ TEST_CASE("bad rigid-world specs: one-line errors naming the body and the field"
   p.vertices = {Vec2(0, 0), Vec2(0, 0.1), Vec2(0.1, 0.1), Vec2(0.1, 0)};
   has(error(p), "(no error)");
 }
+
+namespace {
+
+/// A bar at rest and a 1 kg box (0.1 m, 100 kg/m^2) thrown at its right end at 1 m/s.
+struct Throw {
+  std::shared_ptr<const Mesh<2>> mesh = rect_mesh(0.4, 0.08, 20, 4);
+  std::shared_ptr<RigidWorld> world;
+  std::unique_ptr<Simulation<2>> sim;
+  explicit Throw(double energy_limit) {
+    RigidWorldSpec ws;
+    RigidBodySpec b = box("crate", Vec2(0.4 + 0.01 + 0.05, 0.0), Vec2(0.1, 0.1), true);
+    b.velocity = Vec2(-1.0, 0.0);
+    ws.bodies.push_back(b);
+    world = std::make_shared<RigidWorld>(*mesh, ws);
+    SimulationSpec<2> spec;
+    spec.material = snake_material();
+    spec.dt = 1e-3;
+    spec.energy_limit = energy_limit;
+    sim = std::make_unique<Simulation<2>>(mesh, spec);
+    sim->add_force_field(world);
+  }
+};
+
+} // namespace
+
+TEST_CASE("energy guard with a rigid world: a thrown prop's energy counts, and none is created") {
+  // The bar starts at rest with no splines, so all the energy there is comes in with the box:
+  // the automatic bound (1000 x the initial energy) must include the box's kinetic energy, or
+  // the first contact would count as energy from nowhere. And the coupled system (body, box,
+  // contact springs) only loses energy: damped contact, implicit Euler.
+  Throw t(0.0);
+  const double E0 = t.sim->total_energy();
+  CHECK(E0 == doctest::Approx(0.5).epsilon(1e-6)); // 1/2 m v^2 of the box: the bar is at rest
+  double E_max = 0, body_max = 0;
+  for (int k = 0; k < 300; ++k) {
+    REQUIRE_NOTHROW(t.sim->step());
+    E_max = std::max(E_max, t.sim->total_energy());
+    body_max = std::max(body_max, t.sim->kinetic_energy() + t.sim->elastic_energy());
+  }
+  MESSAGE("thrown box: E0 = " << E0 << " J, largest total energy " << E_max
+                              << " J, largest energy of the bar " << body_max << " J, "
+                              << t.world->contact_steps() << " contact steps");
+  CHECK(t.world->contact_steps() > 10);
+  CHECK(body_max > 0.01 * E0); // the box did hand energy to the bar
+  CHECK(E_max <= E0 * (1 + 1e-3));
+  CHECK(t.sim->timing().guard_checks == 30);
+}
+
+TEST_CASE("energy guard with a rigid world: a failed check rolls the Box2D bodies back too") {
+  // A bound below the box's own energy fails at the first check (step 10): the run stops with
+  // the guard's diagnostic, and the whole state, mesh and box, is the last checked one (t = 0).
+  Throw t(0.25);
+  const auto start = t.world->body(0);
+  const std::string what = message_of([&] {
+    for (int k = 0; k < 20; ++k) t.sim->step();
+  });
+  CHECK(what.find("step 10 (t = 0.01 s): stage guard: energy") == 0);
+  CHECK(t.sim->steps() == 0);
+  CHECK(t.sim->time() == 0);
+  CHECK(t.sim->x() == t.mesh->rest());
+  const auto now = t.world->body(0);
+  CHECK((now.position - start.position).norm() == 0);
+  CHECK(now.angle == start.angle);
+  CHECK((now.velocity - start.velocity).norm() == 0);
+  CHECK(start.velocity.x() == doctest::Approx(-1.0));
+}
