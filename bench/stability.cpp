@@ -232,8 +232,12 @@ json run_stability(const bench::Options& opt) {
       quick ? std::vector<std::string>{"local-1", "robust"}
             : std::vector<std::string>{"explicit-splines", "local-1", "exact-1", "robust"};
   const ElasticModel models[] = {ElasticModel::Linear, ElasticModel::Corotational};
+  // Every cell of the full map runs the same simulated time, so that "no element left inverted"
+  // is judged after the contraction's transient: with a cap of 1000 steps the dt = 1e-5 and
+  // 1e-4 cells ended 0.01 and 0.1 s into the crush of the stiffest splines, with elements that
+  // were still inverted then and recovered later (30000 steps: about half a minute of the map).
   const double duration = 0.3; // simulated time of a map cell [s], within the step limits below
-  const long min_steps = quick ? 20 : 100, max_steps = quick ? 100 : 1000;
+  const long min_steps = quick ? 20 : 100, max_steps = quick ? 100 : 30000;
   auto cell_steps = [&](double dt) {
     return std::clamp(long(std::lround(duration / dt)), min_steps, max_steps);
   };
