@@ -65,30 +65,42 @@ struct SceneArgs {
   std::vector<std::string> sets;
 };
 
-template <class Extra>
-SceneArgs parse_scene_args(int argc, char** argv, const char* command, Extra&& extra) {
-  SceneArgs args;
+/// Calls take(arg, value) for each argument after the command; value(what) consumes the next
+/// argument, or fails naming `what` when there is none. take returns false for an argument it
+/// does not know, which is an error.
+template <class Take> void for_each_arg(int argc, char** argv, Take&& take) {
   for (int i = 2; i < argc; ++i) {
     const std::string a = argv[i];
     auto value = [&](const char* what) {
       if (i + 1 >= argc) throw Usage(cat(a, " needs ", what));
       return std::string(argv[++i]);
     };
+    bool known = false;
     try {
-      if (a == "--out")
-        args.out_dir = value("a directory");
-      else if (a == "--set")
-        args.sets.push_back(value("/json/pointer=value"));
-      else if (!a.empty() && a[0] == '-') {
-        if (!extra(a, value)) throw Usage(cat("unknown option ", a));
-      } else if (args.scene_file.empty())
-        args.scene_file = a;
-      else
-        throw Usage(cat("only one scene file, got ", args.scene_file, " and ", a));
+      known = take(a, value);
     } catch (const std::invalid_argument& e) {
       throw Usage(e.what());
     }
+    if (!known) throw Usage(cat("unknown option ", a));
   }
+}
+
+template <class Extra>
+SceneArgs parse_scene_args(int argc, char** argv, const char* command, Extra&& extra) {
+  SceneArgs args;
+  for_each_arg(argc, argv, [&](const std::string& a, auto& value) {
+    if (a == "--out")
+      args.out_dir = value("a directory");
+    else if (a == "--set")
+      args.sets.push_back(value("/json/pointer=value"));
+    else if (!a.empty() && a[0] == '-')
+      return bool(extra(a, value));
+    else if (args.scene_file.empty())
+      args.scene_file = a;
+    else
+      throw Usage(cat("only one scene file, got ", args.scene_file, " and ", a));
+    return true;
+  });
   if (args.scene_file.empty()) throw Usage(cat(command, " needs a scene file"));
   if (args.out_dir.empty())
     args.out_dir = cat("out/", std::filesystem::path(args.scene_file).stem().string());
@@ -178,12 +190,8 @@ int bench_command(int argc, char** argv) {
   opt.source_dir = ACTSPLINE_SOURCE_DIR;
   opt.progress = true;
   std::vector<std::string> only;
-  for (int i = 2; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto value = [&](const char* what) {
-      if (i + 1 >= argc) throw Usage(cat(a, " needs ", what));
-      return std::string(argv[++i]);
-    };
+  bool list = false;
+  for_each_arg(argc, argv, [&](const std::string& a, auto& value) {
     if (a == "--quick")
       opt.quick = true;
     else if (a == "--out")
@@ -194,12 +202,16 @@ int bench_command(int argc, char** argv) {
       std::stringstream ss(value("suite names separated by commas"));
       for (std::string name; std::getline(ss, name, ',');)
         if (!name.empty()) only.push_back(name);
-    } else if (a == "--list") {
-      for (const auto& s : actspline::bench::suites())
-        std::printf("%-12s %s\n", s.name.c_str(), s.what.c_str());
-      return 0;
-    } else
-      throw Usage(cat("unknown option ", a));
+    } else if (a == "--list")
+      list = true;
+    else
+      return false;
+    return true;
+  });
+  if (list) {
+    for (const auto& s : actspline::bench::suites())
+      std::printf("%-12s %s\n", s.name.c_str(), s.what.c_str());
+    return 0;
   }
   const auto summary = actspline::bench::run_suites(opt, only);
   std::printf("bench: %zu suite(s) in %.1f s; wrote %s/bench.json\n", summary["suites"].size(),

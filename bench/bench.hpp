@@ -10,6 +10,7 @@
 #pragma once
 
 #include "app/schema.hpp"
+#include "core/simulation.hpp"
 
 #include <chrono>
 #include <functional>
@@ -63,6 +64,21 @@ public:
 
 private:
   std::chrono::steady_clock::time_point t0_;
+};
+
+/// Per-step times of a run, in ms: the whole step (wall clock around it) and each stage (the
+/// simulation's stage clock, DESIGN.md §2).
+struct StepTimes {
+  std::vector<double> step_ms, stage_ms[kStageCount];
+  /// Times one call of `step` (sim.step() and whatever belongs to the step, e.g. a controller).
+  template <int D, class Step> void time(const Simulation<D>& sim, Step&& step) {
+    const auto before = sim.timing().seconds;
+    const Stopwatch sw;
+    step();
+    step_ms.push_back(1e3 * sw.seconds());
+    const auto& after = sim.timing().seconds;
+    for (int s = 0; s < kStageCount; ++s) stage_ms[s].push_back(1e3 * (after[s] - before[s]));
+  }
 };
 
 /// Reads a lesson scene (relative to the repository root), e.g.

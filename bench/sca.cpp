@@ -28,19 +28,16 @@ json run_sca(const bench::Options& opt) {
   Simulation<2> sim = app::make_simulation(sc, file);
   const double setup_s = setup_clock.seconds();
   const long steps = opt.quick ? 100 : sc.steps;
-  std::vector<double> step_ms, stage_ms[kStageCount];
-  auto prev = sim.timing().seconds;
+  bench::StepTimes times;
   const bench::Stopwatch loop;
-  for (long i = 0; i < steps; ++i) {
-    const bench::Stopwatch sw;
-    sc.control(sim);
-    sim.step();
-    step_ms.push_back(1e3 * sw.seconds());
-    const auto now = sim.timing().seconds;
-    for (int s = 0; s < kStageCount; ++s) stage_ms[s].push_back(1e3 * (now[s] - prev[s]));
-    prev = now;
-  }
+  for (long i = 0; i < steps; ++i)
+    times.time(sim, [&] {
+      sc.control(sim);
+      sim.step();
+    });
   const double loop_s = loop.seconds();
+  const auto& step_ms = times.step_ms;
+  const auto& stage_ms = times.stage_ms;
   json stages;
   for (int s = 0; s < kStageCount; ++s)
     stages[kStageNames[s]] = bench::to_json(bench::quartiles(stage_ms[s]));

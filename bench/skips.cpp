@@ -29,7 +29,6 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -96,10 +95,9 @@ Timed time_steps(Simulation<2>& sim, long n, Before before_step, Watch watch) {
   r.step_ms.reserve(n);
   for (long i = 0; i < n; ++i) {
     before_step(i);
-    const auto t0 = std::chrono::steady_clock::now();
+    const bench::Stopwatch sw;
     sim.step();
-    r.step_ms.push_back(
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    r.step_ms.push_back(1e3 * sw.seconds());
     if (watch(i))
       for (const auto& s : sim.splines())
         r.max_spline_force = std::max(r.max_spline_force, s.f.colwise().norm().maxCoeff());

@@ -31,7 +31,6 @@
 #include "render/charts.hpp"
 
 #include <algorithm>
-#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <string>
@@ -117,19 +116,14 @@ json run_one(const bench::Options& opt, const Config& c, int nx, long steps, Row
   resolve(j, file);
   const Scene<2> sc = build_scene<2>(j, file);
   Simulation<2> sim = make_simulation(sc, file);
-  std::vector<double> step_ms, spline_ms, stage[kStageCount];
-  step_ms.reserve(steps), spline_ms.reserve(steps);
-  auto prev = sim.timing().seconds;
+  bench::StepTimes times;
+  std::vector<double> spline_ms;
   for (long i = 0; i < steps; ++i) {
-    const auto t0 = std::chrono::steady_clock::now();
-    sim.step();
-    step_ms.push_back(
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-    const auto now = sim.timing().seconds;
-    for (int s = 0; s < kStageCount; ++s) stage[s].push_back(1e3 * (now[s] - prev[s]));
-    spline_ms.push_back(stage[kSplineForces].back() + stage[kTransfer].back());
-    prev = now;
+    times.time(sim, [&] { sim.step(); });
+    spline_ms.push_back(times.stage_ms[kSplineForces].back() + times.stage_ms[kTransfer].back());
   }
+  const auto& step_ms = times.step_ms;
+  const auto& stage = times.stage_ms;
   const auto& sp = sim.splines()[0];
   int nmin = 1 << 30, nmax = 0;
   double nsum = 0;
