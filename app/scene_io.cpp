@@ -466,7 +466,9 @@ template <int D> Scene<D> build_scene(const json& j, const std::string& file) {
   auto& m = sc.spec.material;
   const json& mat = j["material"];
   m.youngs = mat["youngs"], m.poisson = mat["poisson"], m.density = mat["density"];
-  m.model = mat["model"] == "linear" ? ElasticModel::Linear : ElasticModel::Corotational;
+  m.model = mat["model"] == "linear"        ? ElasticModel::Linear
+            : mat["model"] == "neo-hookean" ? ElasticModel::NeoHookean
+                                            : ElasticModel::Corotational;
   m.plane = mat["plane"] == "strain" ? PlaneModel::Strain : PlaneModel::Stress;
   m.thickness = mat["thickness"];
   m.rayleigh_mass = mat["rayleigh_mass"], m.rayleigh_stiffness = mat["rayleigh_stiffness"];

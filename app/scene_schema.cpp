@@ -101,17 +101,19 @@ Schema make_mesh() {
 }
 
 Schema make_material() {
-  return schema("material", {positive("youngs", 1e5, "Pa", "Young's modulus E"),
-                             num("poisson", 0.3, "", 0, 0.5, "Poisson ratio", false, true),
-                             positive("density", 1000.0, "kg/m^3", "mass density"),
-                             choice("model", "corotational", {"linear", "corotational"},
-                                    "elasticity model (co-rotational is rotation invariant)"),
-                             choice("plane", "stress", {"stress", "strain"},
-                                    "2D only: plane stress (thin slab) or plane strain"),
-                             positive("thickness", 0.1, "m", "2D only: out-of-plane thickness"),
-                             num("rayleigh_mass", 0.0, "1/s", 0, inf,
-                                 "Rayleigh damping a_M (C = a_M M + b_K K)"),
-                             num("rayleigh_stiffness", 0.0, "s", 0, inf, "Rayleigh damping b_K")});
+  return schema(
+      "material",
+      {positive("youngs", 1e5, "Pa", "Young's modulus E"),
+       num("poisson", 0.3, "", 0, 0.5, "Poisson ratio", false, true),
+       positive("density", 1000.0, "kg/m^3", "mass density"),
+       choice("model", "corotational", {"linear", "corotational", "neo-hookean"},
+              "elasticity model (co-rotational and neo-hookean are rotation "
+              "invariant; neo-hookean also recovers from inversion)"),
+       choice("plane", "stress", {"stress", "strain"},
+              "2D only: plane stress (thin slab) or plane strain"),
+       positive("thickness", 0.1, "m", "2D only: out-of-plane thickness"),
+       num("rayleigh_mass", 0.0, "1/s", 0, inf, "Rayleigh damping a_M (C = a_M M + b_K K)"),
+       num("rayleigh_stiffness", 0.0, "s", 0, inf, "Rayleigh damping b_K")});
 }
 
 Schema make_box() {

@@ -15,11 +15,12 @@
 // negative drift), and max E / energy_bound otherwise.
 //
 // Scenarios: `map` (dt against kappa / E A on a log-log grid, one map per integrator x material
-// x implicit variant, DIR/stability/map_*.png), `alpha` (alpha down to 0.05), `poisson` (nu 0.49
-// in plane strain), `sliver` (rows of cells 500 times wider than high along the spline),
-// `inversion` (the body mirrored through its centreline and squashed to half height by
-// set_state, then released with mass damping), `noisy` (a random alpha in [0.05, 1] per segment
-// and step via set_alpha, stiffness damping) and `long` (10^5 steps).
+// x implicit variant; materials linear, co-rotational and neo-hookean; DIR/stability/map_*.png),
+// `alpha` (alpha down to 0.05), `poisson` (nu 0.49 in plane strain), `sliver` (rows of cells 500
+// times wider than high along the spline), `inversion` (the body mirrored through its centreline
+// and squashed to half height by set_state, then released with mass damping), `noisy` (a random
+// alpha in [0.05, 1] per segment and step via set_alpha, stiffness damping) and `long` (10^5
+// steps).
 //
 // Implicit variants (the map before and after making the implicit integrator robust):
 //   explicit-splines  implicit_splines off: the spline springs are explicit forces
@@ -70,7 +71,9 @@ struct Config {
 };
 
 std::string material_name(ElasticModel m) {
-  return m == ElasticModel::Linear ? "linear" : "corotational";
+  return m == ElasticModel::Linear       ? "linear"
+         : m == ElasticModel::NeoHookean ? "neo-hookean"
+                                         : "corotational";
 }
 
 std::shared_ptr<const Mesh<2>> make_mesh(const Config& c) {
@@ -231,7 +234,8 @@ json run_stability(const bench::Options& opt) {
   const std::vector<std::string> variants =
       quick ? std::vector<std::string>{"local-1", "robust"}
             : std::vector<std::string>{"explicit-splines", "local-1", "exact-1", "robust"};
-  const ElasticModel models[] = {ElasticModel::Linear, ElasticModel::Corotational};
+  const ElasticModel models[] = {ElasticModel::Linear, ElasticModel::Corotational,
+                                 ElasticModel::NeoHookean};
   // Every cell of the full map runs the same simulated time, so that "no element left inverted"
   // is judged after the contraction's transient: with a cap of 1000 steps the dt = 1e-5 and
   // 1e-4 cells ended 0.01 and 0.1 s into the crush of the stiffest splines, with elements that
@@ -260,6 +264,10 @@ json run_stability(const bench::Options& opt) {
     for (Integrator integ : {Integrator::SymplecticEuler, Integrator::ImplicitEuler})
       for (const std::string& var :
            integ == Integrator::ImplicitEuler ? variants : std::vector<std::string>{"-"}) {
+        // Neo-Hookean elements cost an eigen-decomposition each per assembly (about 30 s a
+        // map): one map, the default implicit variant, answers whether a material that recovers
+        // from inversion changes the picture.
+        if (m == ElasticModel::NeoHookean && var != "local-1") continue;
         json cells = json::array();
         render::Line st{"stable", {}, {}, 0x009E73, false, true, false},
             inv{"inverted at end", {}, {}, 0xE69F00, false, true, false},

@@ -16,7 +16,14 @@
 
 namespace actspline {
 
-enum class ElasticModel { Linear, Corotational };
+/// Linear: small-strain elasticity (its stiffness never changes). Corotational: linear
+/// elasticity in each element's rotated frame (large rotations, small strains). NeoHookean: the
+/// stable Neo-Hookean energy of Smith, de Goes and Kim (2018), without its log term,
+///   Psi(F) = mu/2 (|F|^2 - D) - mu (J - 1) + lambda'/2 (J - 1)^2,  lambda' = lambda + mu,
+/// which linearises to linear elasticity with the same mu and lambda, is defined for inverted
+/// elements too (J <= 0), and pushes them back towards J = 1: an element crushed through itself
+/// recovers, which co-rotated linear elasticity does not guarantee.
+enum class ElasticModel { Linear, Corotational, NeoHookean };
 enum class PlaneModel { Stress, Strain }; ///< 2D only: thin slab (stress) or long prism (strain)
 
 struct Material {
@@ -54,7 +61,9 @@ public:
   /// F -= scale K(X) V: the stiffness (warped at X) applied to a vertex field, element by
   /// element, without assembling (used for Rayleigh damping in explicit steps).
   void add_stiffness_product(const Points& X, const Points& V, double scale, Points& F) const;
-  /// The element stiffness at X (for the linear model, the constant K_e).
+  /// The element stiffness at X: for the linear model the constant K_e, co-rotational R K_e R^T,
+  /// Neo-Hookean the energy's Hessian with its per-element F-space Hessian projected onto the
+  /// positive semi-definite cone (exact where that is already positive semi-definite).
   ElementMat element_stiffness(int e, const Points& X) const;
   /// Signed deformed measure over rest measure (det F) of element e; <= 0 means inverted.
   double det_F(int e, const Points& X) const;
@@ -69,9 +78,11 @@ public:
   typename S::Mat rotation(const typename S::Mat& F) const;
 
 private:
+  double neo_hookean_psi(const typename S::Mat& F) const;
+  typename S::Mat neo_hookean_stress(const typename S::Mat& F) const; // dPsi/dF
   const Mesh<D>* mesh_;
   ElasticModel model_;
-  double mu_, lambda_;
+  double mu_, lambda_, lambda_nh_;
   Eigen::VectorXd w_, mass_;
   std::vector<Eigen::Matrix<double, D, D + 1>> G_; // shape-function gradients per element
   std::vector<ElementMat> Ke_;                     // rest stiffness per element

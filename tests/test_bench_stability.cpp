@@ -88,7 +88,7 @@ TEST_CASE("bench stability --quick: rows carry verdicts consistent with their me
   CHECK(bench["suites"]["stability"]["summary"]["stable"] == stable);
   CHECK(integrators.count("symplectic-euler") == 1);
   CHECK(integrators.count("implicit-euler") == 1);
-  CHECK(materials == std::set<std::string>{"corotational", "linear"});
+  CHECK(materials == std::set<std::string>{"corotational", "linear", "neo-hookean"});
   for (const char* sc : {"map", "alpha", "poisson", "sliver", "inversion", "noisy", "long"})
     CHECK(scenarios.count(sc) == 1);
 

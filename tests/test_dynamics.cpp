@@ -487,3 +487,39 @@ TEST_CASE("an inverted element alone is not an error, and the co-rotational body
   MESSAGE("inverted elements: ", sim.inverted_elements(), " after the shot; recovered after ",
           relax.steps(), " implicit steps");
 }
+
+TEST_CASE_TEMPLATE("a body squashed flat through itself: the neo-hookean model recovers it", T, D2,
+                   D3) {
+  // Every element starts inverted: the bar's cross-section mirrored and flattened to 30 %
+  // (y -> -0.3 y). Released with implicit Euler, the neo-hookean energy's (J - 1)^2 term drives
+  // each det F back through zero to about 1: no element is left inverted, and the body is back
+  // to its rest shape up to a rigid motion (elastic energy ~0). (The bench's forced-inversion
+  // stress case, as a property; the co-rotational model's result is reported for comparison.)
+  constexpr int D = T::value;
+  const auto mesh = free_bar<D>();
+  auto released = [&](ElasticModel model) {
+    SimulationSpec<D> spec;
+    spec.material.youngs = 1e5;
+    spec.material.model = model;
+    spec.material.rayleigh_stiffness = 0.01;
+    spec.dt = 1e-3;
+    auto sim = std::make_unique<Simulation<D>>(mesh, spec);
+    test::Points<D> X = mesh->rest();
+    X.row(1) *= -0.3;
+    sim->set_state(X, test::Points<D>::Zero(D, mesh->n_vertices()));
+    REQUIRE(sim->inverted_elements() == mesh->n_elements());
+    for (int k = 0; k < 1000; ++k) sim->step();
+    return sim;
+  };
+  const auto nh = released(ElasticModel::NeoHookean);
+  const auto co = released(ElasticModel::Corotational);
+  test::Points<D> X0 = mesh->rest();
+  X0.row(1) *= -0.3;
+  const double E0 = nh->elasticity().energy(X0);
+  MESSAGE("squashed and released for 1 s: inverted elements left, neo-hookean "
+          << nh->inverted_elements() << ", co-rotational " << co->inverted_elements() << " of "
+          << mesh->n_elements() << "; elastic energy " << nh->elastic_energy() << " / "
+          << co->elastic_energy() << " J (" << E0 << " J squashed)");
+  CHECK(nh->inverted_elements() == 0);
+  CHECK(nh->elastic_energy() < 1e-3 * E0);
+}

@@ -7,7 +7,10 @@
 #include "core/elasticity.hpp"
 #include "tests/support.hpp"
 
+#include <Eigen/Eigenvalues>
+
 #include <cmath>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -256,5 +259,133 @@ TEST_CASE_TEMPLATE("uniform stretch: energy = weight x psi of continuum elastici
     // columns, i.e. all forces point along x.
     const test::Points<D> F = forces(el, X);
     CHECK(F.bottomRows(D - 1).cwiseAbs().maxCoeff() <= 1e-10 * F.cwiseAbs().maxCoeff());
+  }
+}
+
+// --- Stable Neo-Hookean ---
+
+namespace {
+
+template <int D> std::vector<Case> neo_hookean_cases() {
+  std::vector<Case> out;
+  for (PlaneModel plane : {PlaneModel::Stress, PlaneModel::Strain}) {
+    if (D == 3 && plane == PlaneModel::Strain) continue;
+    Material m;
+    m.youngs = kE;
+    m.poisson = kNu;
+    m.thickness = kThickness;
+    m.model = ElasticModel::NeoHookean;
+    m.plane = plane;
+    out.push_back(
+        {D == 2 ? (plane == PlaneModel::Stress ? "plane-stress" : "plane-strain") : "3D", m});
+  }
+  return out;
+}
+
+template <int D>
+Eigen::MatrixXd assemble_stiffness(const Elasticity<D>& el, const test::Points<D>& X) {
+  const auto& mesh = el.mesh();
+  const int n = D * mesh.n_vertices();
+  Eigen::MatrixXd K = Eigen::MatrixXd::Zero(n, n);
+  for (int e = 0; e < mesh.n_elements(); ++e) {
+    const auto Ke = el.element_stiffness(e, X);
+    for (int a = 0; a <= D; ++a)
+      for (int b = 0; b <= D; ++b)
+        K.block(D * mesh.elements()(a, e), D * mesh.elements()(b, e), D, D) +=
+            Ke.block(D * a, D * b, D, D);
+  }
+  return K;
+}
+
+} // namespace
+
+TEST_CASE_TEMPLATE("neo-hookean: rest is stress-free, forces are -grad E, inverted states too", T,
+                   D2, D3) {
+  constexpr int D = T::value;
+  const auto mesh = small_body<D>(3, 2);
+  // A general state, and the same state mirrored (every element inverted, det F < 0).
+  const test::Points<D> X = affine<D>(*mesh, rotated_stretch<D>(0.7)) +
+                            test::random_field<D>(mesh->n_vertices(), 5, 0.01);
+  test::Points<D> Xm = X;
+  Xm.row(1) *= -1;
+  for (const Case& c : neo_hookean_cases<D>()) {
+    CAPTURE(c.name);
+    const Elasticity<D> el(*mesh, c.material);
+    CHECK(std::abs(el.energy(mesh->rest())) <= 1e-20);
+    CHECK(forces(el, mesh->rest()).cwiseAbs().maxCoeff() <= 1e-9);
+    REQUIRE(el.worst_element(Xm).second < -0.5);
+    for (const test::Points<D>* Y : std::initializer_list<const test::Points<D>*>{&X, &Xm}) {
+      const test::Points<D> F = forces(el, *Y);
+      const test::Points<D> G =
+          test::fd_gradient<D>([&](const test::Points<D>& Z) { return el.energy(Z); }, *Y, 1e-6);
+      CHECK((F + G).cwiseAbs().maxCoeff() <= 1e-6 * F.cwiseAbs().maxCoeff());
+      CHECK(F.rowwise().sum().norm() <= 1e-9 * F.cwiseAbs().maxCoeff()); // no net force
+    }
+    // An inverted body stores more energy than its mirror image, which is only stretched: the
+    // model tells the two apart (a reflection-invariant model could not push back).
+    CHECK(el.energy(Xm) > 2 * el.energy(X));
+  }
+}
+
+TEST_CASE_TEMPLATE("neo-hookean: linear elasticity at small strain, rotation invariant at large", T,
+                   D2, D3) {
+  constexpr int D = T::value;
+  const auto mesh = small_body<D>(3, 2);
+  const test::Points<D> X = mesh->rest() + test::random_field<D>(mesh->n_vertices(), 13, 0.01);
+  const test::Mat<D> Q = test::rotation<D>(std::acos(0.5));
+  for (const Case& c : neo_hookean_cases<D>()) {
+    CAPTURE(c.name);
+    const Elasticity<D> el(*mesh, c.material);
+    Material lin = c.material;
+    lin.model = ElasticModel::Linear;
+    const Elasticity<D> linear(*mesh, lin);
+    // The same Lame parameters are reported, and at rest the Hessian is the linear stiffness.
+    CHECK(el.mu() == linear.mu());
+    CHECK(el.lambda() == linear.lambda());
+    const Eigen::MatrixXd K0 = assemble_stiffness(el, mesh->rest());
+    CHECK((K0 - assemble_stiffness(linear, mesh->rest())).cwiseAbs().maxCoeff() <=
+          1e-9 * K0.cwiseAbs().maxCoeff());
+    // Small strains: energies agree to first order in the strain (1e-5 here).
+    const test::Points<D> Xs = mesh->rest() + test::random_field<D>(mesh->n_vertices(), 21, 1e-5);
+    CHECK(el.energy(Xs) == doctest::Approx(linear.energy(Xs)).epsilon(1e-3));
+    // Large rotation of a deformed state: energy and (rotated) forces unchanged.
+    const test::Points<D> QX = (Q * X).colwise() + test::Vec<D>::Constant(0.4);
+    CHECK(el.energy(QX) == doctest::Approx(el.energy(X)).epsilon(1e-10));
+    CHECK((forces(el, QX) - Q * forces(el, X)).cwiseAbs().maxCoeff() <=
+          1e-9 * forces(el, X).cwiseAbs().maxCoeff());
+  }
+}
+
+TEST_CASE_TEMPLATE("neo-hookean stiffness: the exact -dF/dx where PSD, PSD everywhere", T, D2, D3) {
+  constexpr int D = T::value;
+  const auto mesh = small_body<D>(2, 2);
+  for (const Case& c : neo_hookean_cases<D>()) {
+    CAPTURE(c.name);
+    const Elasticity<D> el(*mesh, c.material);
+    const std::function<test::Points<D>(const test::Points<D>&)> F = [&](const test::Points<D>& X) {
+      return forces(el, X);
+    };
+    // Rotated and stretched to J = 1 + mu / lambda' (slightly perturbed): there the factor of
+    // d2J/dF2 in the Hessian, lambda' (J - 1) - mu, is about zero, so the F-space Hessian
+    // mu I + lambda' g g^T is positive definite, the projection leaves it alone and the element
+    // stiffness must be the exact Jacobian. (Near J = 1 it is only semi-definite: its zero modes
+    // are rotations, and under stress they turn slightly negative.)
+    const double J_pd = 1 + el.mu() / (el.lambda() + el.mu());
+    const test::Points<D> X = affine<D>(*mesh, std::pow(J_pd, 1.0 / D) * test::rotation<D>(0.4)) +
+                              test::random_field<D>(mesh->n_vertices(), 9, 0.001);
+    const Eigen::MatrixXd K = assemble_stiffness(el, X);
+    const Eigen::MatrixXd J = test::fd_jacobian<D>(F, X, 1e-6);
+    CHECK((K + J).cwiseAbs().maxCoeff() <= 1e-6 * K.cwiseAbs().maxCoeff());
+    // Inverted: the true Hessian is indefinite; the projected one is symmetric and PSD, and
+    // differs from the exact Jacobian (so the projection did something).
+    test::Points<D> Xm = X;
+    Xm.row(1) *= -1;
+    const Eigen::MatrixXd Km = assemble_stiffness(el, Xm);
+    CHECK((Km - Km.transpose()).cwiseAbs().maxCoeff() <= 1e-9 * Km.cwiseAbs().maxCoeff());
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(0.5 * (Km + Km.transpose()));
+    CHECK(eig.eigenvalues().minCoeff() >= -1e-9 * Km.cwiseAbs().maxCoeff());
+    const Eigen::MatrixXd Jm = test::fd_jacobian<D>(F, Xm, 1e-6);
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> exact(-0.5 * (Jm + Jm.transpose()));
+    CHECK(exact.eigenvalues().minCoeff() < -1e-3 * Km.cwiseAbs().maxCoeff());
   }
 }

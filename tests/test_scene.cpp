@@ -123,9 +123,9 @@ TEST_CASE("an out-of-range value names the range and the value") {
   t["mesh"]["nx"] = 2.5;
   CHECK(error_of(t) == "scene.json: /mesh/nx: must be an integer >= 1 and <= 100000 (got 2.5)");
   json e = bar();
-  e["material"]["model"] = "neo-hookean";
-  CHECK(error_of(e) == "scene.json: /material/model: must be one of: linear, corotational (got "
-                       "\"neo-hookean\")");
+  e["material"]["model"] = "mooney-rivlin";
+  CHECK(error_of(e) == "scene.json: /material/model: must be one of: linear, corotational, "
+                       "neo-hookean (got \"mooney-rivlin\")");
 }
 
 TEST_CASE("a spline outside the mesh names the spline and the point") {
