@@ -378,14 +378,14 @@ struct Plan {
 /// What to sweep around the lesson's settings (mesh values are cells along the body; the cells
 /// across follow at the lesson's aspect).
 struct Sweep {
-  std::vector<double> dts;                               ///< implicit Euler at the lesson's mesh
-  std::vector<int> meshes_default_dt;                    ///< at the lesson's dt
-  std::vector<int> grid_meshes;                          ///< mesh x dt grid ...
-  std::vector<double> grid_dts;                          ///< ... (implicit Euler, one Newton step)
-  std::vector<int> meshes_fine_dt;                       ///< at the reference's dt and tolerances
-  std::vector<double> symplectic_dts;                    ///< symplectic Euler at the lesson's mesh
-  std::vector<std::pair<double, int>> newton;            ///< (dt, iterations) at the lesson's mesh
-  bool models = true;                                    ///< linear (implicit and explicit splines)
+  std::vector<double> dts;                    ///< implicit Euler at the lesson's mesh
+  std::vector<int> meshes_default_dt;         ///< at the lesson's dt
+  std::vector<int> grid_meshes;               ///< mesh x dt grid ...
+  std::vector<double> grid_dts;               ///< ... (implicit Euler, one Newton step)
+  std::vector<int> meshes_fine_dt;            ///< at the reference's dt and tolerances
+  std::vector<double> symplectic_dts;         ///< symplectic Euler at the lesson's mesh
+  std::vector<std::pair<double, int>> newton; ///< (dt, iterations) at the lesson's mesh
+  bool models = true; ///< linear (implicit and explicit splines) and neo-hookean
   std::vector<std::pair<std::string, double>> transfers; ///< (scheme, radius / lesson's radius)
   std::vector<int> edges_meshes; ///< meshes with the lesson's radius in edges (if it is)
   std::vector<int> static_meshes;
@@ -469,6 +469,9 @@ Plan make_plan(const SceneDef& d, const Settings& def, double radius_m, const Sw
     s.model = "linear";
     add("elasticity model", kModel, s);
     s.implicit_splines = false; // the matrix is then constant: factorised once
+    add("elasticity model", kModel, s);
+    s = def;
+    s.model = "neo-hookean"; // finite-strain, recovers from inversion; a different continuum
     add("elasticity model", kModel, s);
   }
   for (auto [scheme, factor] : w.transfers) {
