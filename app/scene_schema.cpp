@@ -214,8 +214,9 @@ Schema make_integrator() {
               "the containing elements (as sparse as the mesh; approximate Jacobian, exact "
               "forces); static solves always use the exact one"),
        num("energy_limit", 0.0, "J", -inf, inf,
-           "energy guard: stop when kinetic + elastic + spline energy exceeds it; 0 = automatic "
-           "(1000 x what the splines, loads and initial state can supply), < 0 = off"),
+           "energy guard: stop when kinetic + elastic + spline energy (+ rigid bodies and "
+           "contact springs) exceeds it; 0 = automatic (1000 x what the splines, loads and "
+           "initial state can supply), < 0 = off"),
        integer("guard_every", 10, 1, 1000000, "energy guard: check every k steps")});
 }
 

@@ -17,6 +17,9 @@
 //    of triangular solves. This is the cheapest step the code has, so the spline stage's share
 //    is largest here: on coarse meshes a 100-point spline is a large part of such a step.
 //  - `linear-explicit-splines-r2edges`: the same with a transfer radius of 2 mean edge lengths.
+//  - `corotational-implicit-3d`: the paper's own set-up, a tetrahedral cylinder (1 m long, radius
+//    5 cm) with the spline on its axis, co-rotational implicit Euler as in the first. 300 steps
+//    per resolution, not 1000: a 3D step is 3-70 ms here.
 // The first two use the lesson's transfer (consistent, r = 0.03 m in scene units: the radius that
 // makes results converge under refinement, DESIGN.md §1), so their neighbourhoods grow with the
 // mesh (about 285 vertices per spline point at 320 x 32 cells) and the spline stage with them;
@@ -55,7 +58,14 @@ struct Config {
   bool lesson;   // the lesson's integrator and material; else linear with explicit splines
   double radius; // transfer radius: > 0 in metres (the lesson's 0.03), < 0: -radius edges
   std::vector<int> nx, nx_quick;
+  int dimension = 2; // 3: the tet cylinder, nx slices along, n_radial(nx) across
+  long steps = 1000; // per resolution (--quick: 20)
 };
+
+// Cells across the cylinder's section for nx slices along it.
+int n_radial(int nx) {
+  return std::max(2, nx / 15);
+}
 
 const Config kConfigs[] = {
     {"corotational-implicit",
@@ -82,10 +92,38 @@ const Config kConfigs[] = {
      -2.0,
      {20, 40, 80, 160, 240, 320},
      {10, 14, 20, 28, 40}},
+    {"corotational-implicit-3d",
+     "3D co-rot.",
+     "the paper's set-up: a tetrahedral cylinder (1 m, radius 0.05 m) with the spline on its axis, "
+     "co-rotational implicit Euler, spline springs in the matrix, dt = 1e-3 s, consistent "
+     "transfer r = 0.03 m; 300 steps per resolution",
+     true,
+     0.03,
+     {20, 30, 40, 50, 60},
+     {4, 5, 6, 7, 8},
+     3,
+     300},
 };
 
 json scene(const bench::Options& opt, int nx, const Config& c) {
   json j = bench::lesson(opt, "lessons/01-contracting-bar/bar.json");
+  if (c.dimension == 3) {
+    // The lesson's material and spline on a cylinder of the same length.
+    j["dimension"] = 3;
+    j["mesh"] = {{"type", "cylinder"},
+                 {"length", 1.0},
+                 {"radius", 0.05},
+                 {"n_along", nx},
+                 {"n_radial", n_radial(nx)}};
+    j["material"].erase("thickness");
+    j["material"].erase("plane");
+    j["splines"][0]["body"]["offset"] = json::array({0.0, 0.0});
+    j["splines"][0]["segments"] = kSplinePoints - 1;
+    j["splines"][0]["transfer"]["radius"] = c.radius;
+    j["splines"][0]["transfer"]["radius_unit"] = "m";
+    j["outputs"] = json::object();
+    return j;
+  }
   j["mesh"]["nx"] = nx;
   j["mesh"]["ny"] = std::max(2, nx / 10);
   j["splines"][0]["segments"] = kSplinePoints - 1;
@@ -110,12 +148,13 @@ struct Row {
   double share = 0;
 };
 
+template <int D>
 json run_one(const bench::Options& opt, const Config& c, int nx, long steps, Row& row) {
   json j = scene(opt, nx, c);
   const std::string file = std::string(c.name) + "(nx=" + std::to_string(nx) + ")";
   resolve(j, file);
-  const Scene<2> sc = build_scene<2>(j, file);
-  Simulation<2> sim = make_simulation(sc, file);
+  const Scene<D> sc = build_scene<D>(j, file);
+  Simulation<D> sim = make_simulation(sc, file);
   bench::StepTimes times;
   std::vector<double> spline_ms;
   for (long i = 0; i < steps; ++i) {
@@ -137,7 +176,7 @@ json run_one(const bench::Options& opt, const Config& c, int nx, long steps, Row
   row.share = row.spline.median / row.step.median;
   json r = {
       {"nx", nx},
-      {"ny", int(j["mesh"]["ny"])},
+      {"ny", c.dimension == 3 ? n_radial(nx) : int(j["mesh"]["ny"])},
       {"vertices", sc.mesh->n_vertices()},
       {"elements", sc.mesh->n_elements()},
       {"spline_points", sp.binding.points.size()},
@@ -178,7 +217,7 @@ void charts(const bench::Options& opt, const std::vector<std::vector<Row>>& rows
   double vmin = 1e300, vmax = 0;
   for (size_t c = 0; c < rows.size(); ++c)
     for (int what = 0; what < 2; ++what) {
-      const unsigned colour = render::chart_colour(int(2 * c + what));
+      const unsigned colour = render::chart_colour(int(c)); // one per configuration; spline dashed
       Line med;
       med.label = std::string(kConfigs[c].label) + (what == 0 ? ": step" : ": spline");
       med.colour = colour;
@@ -218,7 +257,7 @@ void charts(const bench::Options& opt, const std::vector<std::vector<Row>>& rows
   for (size_t c = 0; c < rows.size(); ++c) {
     Line l;
     l.label = kConfigs[c].label;
-    l.colour = render::chart_colour(int(2 * c));
+    l.colour = render::chart_colour(int(c));
     l.markers = true;
     for (const Row& r : rows[c]) l.x.push_back(r.vertices), l.y.push_back(100 * r.share);
     share.push_back(std::move(l));
@@ -242,7 +281,6 @@ void charts(const bench::Options& opt, const std::vector<std::vector<Row>>& rows
 }
 
 json run_stages(const bench::Options& opt) {
-  const long steps = opt.quick ? 20 : 1000;
   json configurations = json::array(), summary = json::object();
   std::vector<std::vector<Row>> rows;
   bool all_met = true;
@@ -250,9 +288,11 @@ json run_stages(const bench::Options& opt) {
     json results = json::array();
     rows.emplace_back();
     double max_share = 0, max_spline = 0;
+    const long steps = opt.quick ? 20 : c.steps;
     for (int nx : opt.quick ? c.nx_quick : c.nx) {
       Row row;
-      results.push_back(run_one(opt, c, nx, steps, row));
+      results.push_back(c.dimension == 3 ? run_one<3>(opt, c, nx, steps, row)
+                                         : run_one<2>(opt, c, nx, steps, row));
       max_share = std::max(max_share, row.share);
       max_spline = std::max(max_spline, row.spline.median);
       rows.back().push_back(row);
@@ -262,6 +302,8 @@ json run_stages(const bench::Options& opt) {
     configurations.push_back(
         {{"name", c.name},
          {"what", c.what},
+         {"dimension", c.dimension},
+         {"steps", steps},
          {"transfer_radius", c.radius > 0 ? json{{"m", c.radius}} : json{{"edges", -c.radius}}},
          {"results", results},
          {"max_spline_share", max_share},
@@ -276,7 +318,6 @@ json run_stages(const bench::Options& opt) {
               {"quick", opt.quick},
               {"what", "Figure 4: whole step and spline stage (spline_forces + transfer) per step, "
                        "median and quartiles over the steps, against mesh resolution"},
-              {"steps", steps},
               {"spline_points", kSplinePoints},
               {"share_definition", "spline_ms.median / step_ms.median"},
               {"targets", {{"max_spline_share", kMaxShare}, {"max_spline_ms", kMaxSplineMs}}},

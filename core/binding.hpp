@@ -79,7 +79,7 @@ template <int D> struct Binding {
   RowOperator<D> B;                    ///< positions and velocities: p = B x
   RowOperator<D> E;                    ///< the containing elements' barycentric operator
   RowOperator<D> W;                    ///< forces: F_act = W^T f
-  bool same_operator = true;           ///< B and W are the same operator
+  bool same_operator = false;          ///< B and W hold the same entries (set by bind())
   int fallbacks() const;
   int snapped() const;
 };

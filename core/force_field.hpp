@@ -60,6 +60,8 @@ public:
   }
   /// The energy guard keeps the state of its last passed check and rolls back to it on failure:
   /// a field with a state of its own saves it here (checkpoint) and returns to it (restore).
+  /// (The rigid world saves its bodies' positions and velocities; its contact statistics and
+  /// Box2D's warm-start caches are not rolled back: the run stops after a failed check.)
   virtual void checkpoint() {}
   virtual void restore() {}
 };

@@ -181,6 +181,7 @@ template <int D> void Simulation<D>::set_state(const Points& x, const Points& v)
   // or moving would otherwise trip the automatic bound at once).
   const double E = total_energy();
   if (std::isfinite(E)) energy0_ = std::max(energy0_, E);
+  for (const auto& f : fields_) f->checkpoint(); // the guard's rollback point, with x_checked_
 }
 
 template <int D>

@@ -86,11 +86,11 @@ template <int D> struct SimulationSpec {
   /// stay exact), so Newton converges linearly instead of quadratically where W != E.
   /// Applies to implicit Euler; static solves always use the exact Jacobian.
   enum class SplineJacobian { Exact, Local } spline_jacobian = SplineJacobian::Local;
-  /// Energy guard: the run stops when kinetic + elastic + spline energy exceeds this bound [J].
-  /// 0: automatic, 1000 x (initial energy + the most the splines can store at their activation,
-  /// sum k_i/2 ((1 - alpha_i) l0_i)^2, + the work of loads and gravity over one body size).
-  /// The initial energy is that of the rest state, or the largest of any state given to
-  /// set_state().
+  /// Energy guard: the run stops when total_energy() (kinetic + elastic + spline, plus what the
+  /// force fields hold) exceeds this bound [J]. 0: automatic, 1000 x (initial energy + the most
+  /// the splines can store at their activation, sum k_i/2 ((1 - alpha_i) l0_i)^2, + the work of
+  /// loads and gravity over one body size). The initial energy is the largest total energy seen
+  /// at construction, at add_force_field() and at set_state().
   /// < 0: off. Checked every `guard_every` steps.
   double energy_limit = 0;
   int guard_every = 10;

@@ -22,6 +22,8 @@ namespace actspline::test {
 /// with the bench's log if the run failed.
 inline const std::filesystem::path& bench_quick_dir(const std::string& suites) {
   namespace fs = std::filesystem;
+  static const std::string first = suites; // one suite list per test binary: the cache is one
+  REQUIRE_MESSAGE(suites == first, "bench_quick_dir: asked for " << suites << " after " << first);
   static const fs::path dir = [&] {
     if (const char* given = std::getenv("ACTSPLINE_BENCH_QUICK_DIR")) return fs::path(given);
     const fs::path d =
@@ -39,9 +41,14 @@ inline const std::filesystem::path& bench_quick_dir(const std::string& suites) {
     }
     return d;
   }();
-  // The fixture's run: its bench.json exists only if it finished.
+  // The fixture's run: its bench.json exists only if it finished, and it must be the output of
+  // this build's binary (not left over from an earlier build, e.g. under ctest -FS).
   REQUIRE_MESSAGE(fs::exists(dir / "bench.json"),
                   "no bench output in " << dir.string() << " (did the ctest fixture fail?)");
+  REQUIRE_MESSAGE(fs::last_write_time(dir / "bench.json") >=
+                      fs::last_write_time(fs::path(ACTSPLINE_BINARY)),
+                  dir.string() << "/bench.json is older than " << ACTSPLINE_BINARY
+                               << ": rerun the fixture (ctest -R bench_quick)");
   return dir;
 }
 

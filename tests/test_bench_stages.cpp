@@ -18,6 +18,7 @@
 #include <fstream>
 #include <map>
 #include <memory>
+#include <set>
 #include <string>
 
 using namespace actspline;
@@ -53,15 +54,17 @@ TEST_CASE("bench --quick stages: Figure 4 shape, ordered quartiles, share = spli
   const json j = read("stages.json");
   CHECK(j.at("benchmark") == "stages");
   CHECK(j.at("quick") == true);
-  const long steps = j.at("steps");
-  CHECK(steps > 0);
   CHECK(j.at("spline_points") == 100);
   const double max_share = j.at("targets").at("max_spline_share"),
                max_ms = j.at("targets").at("max_spline_ms");
   REQUIRE(j.at("configurations").size() >= 2);
   bool all_met = true;
+  std::set<int> dimensions;
   for (const json& c : j.at("configurations")) {
     INFO(c.at("name").get<std::string>());
+    dimensions.insert(c.at("dimension").get<int>());
+    const long steps = c.at("steps");
+    CHECK(steps > 0);
     const json& rs = c.at("results");
     REQUIRE(rs.size() >= 5);
     double share_max = 0, spline_max = 0;
@@ -89,10 +92,11 @@ TEST_CASE("bench --quick stages: Figure 4 shape, ordered quartiles, share = spli
     CHECK(double(c.at("max_spline_ms")) == doctest::Approx(spline_max));
     all_met = all_met && c.at("meets_share_target") && c.at("meets_time_target");
   }
+  CHECK(dimensions == std::set<int>{2, 3}); // the strip, and the paper's tet cylinder
   // The lesson configuration re-factorises every step; the linear one factorises once.
   const json& lesson = j.at("configurations")[0].at("results")[0];
   const json& linear = j.at("configurations")[1].at("results")[0];
-  CHECK(lesson.at("factorizations") == steps);
+  CHECK(lesson.at("factorizations") == j.at("configurations")[0].at("steps"));
   CHECK(linear.at("factorizations") == 1);
   CHECK(j.at("meets_targets") == all_met);
   for (const std::string f : {"stages/figure4.png", "stages/spline_share.png"}) {
