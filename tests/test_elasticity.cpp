@@ -1,7 +1,9 @@
-// Passive elasticity (linear and co-rotational P1 elements; 2D plane stress and plane strain, 3D):
-// forces are the exact negative energy gradient, the linear stiffness is the force Jacobian,
-// the rest state is stress-free, co-rotation removes rigid rotations, affine states pass the
-// patch test, and a uniform stretch stores the energy density of continuum elasticity.
+// Passive elasticity (linear, co-rotational and stable Neo-Hookean P1 elements; 2D plane stress
+// and plane strain, 3D): forces are the exact negative energy gradient, the linear stiffness is
+// the force Jacobian, the rest state is stress-free, co-rotation removes rigid rotations, affine
+// states pass the patch test, a uniform stretch stores the energy density of continuum
+// elasticity, and the Neo-Hookean model linearises to linear elasticity, handles inverted
+// elements and has a positive semi-definite stiffness.
 #include <doctest/doctest.h>
 
 #include "core/elasticity.hpp"
@@ -27,10 +29,13 @@ struct Case {
   Material material;
 };
 
-/// The models to check in dimension D: linear and co-rotational, and in 2D both plane models.
-template <int D> std::vector<Case> cases() {
+/// The models to check in dimension D (linear and co-rotational unless given), in 2D with both
+/// plane models.
+template <int D>
+std::vector<Case> cases(std::vector<ElasticModel> models = {ElasticModel::Linear,
+                                                            ElasticModel::Corotational}) {
   std::vector<Case> out;
-  for (ElasticModel model : {ElasticModel::Linear, ElasticModel::Corotational})
+  for (ElasticModel model : models)
     for (PlaneModel plane : {PlaneModel::Stress, PlaneModel::Strain}) {
       if (D == 3 && plane == PlaneModel::Strain) continue; // no plane model in 3D
       Material m;
@@ -39,7 +44,9 @@ template <int D> std::vector<Case> cases() {
       m.thickness = kThickness;
       m.model = model;
       m.plane = plane;
-      std::string name = model == ElasticModel::Linear ? "linear" : "corotational";
+      std::string name = model == ElasticModel::Linear       ? "linear"
+                         : model == ElasticModel::NeoHookean ? "neo-hookean"
+                                                             : "corotational";
       if (D == 2) name += plane == PlaneModel::Stress ? " plane-stress" : " plane-strain";
       out.push_back({name, m});
     }
@@ -80,6 +87,21 @@ template <int D> test::Points<D> affine(const Mesh<D>& mesh, const test::Mat<D>&
   test::Vec<D> b = test::Vec<D>::Constant(0.3);
   b[0] = -0.7;
   return (A * mesh.rest()).colwise() + b;
+}
+
+template <int D>
+Eigen::MatrixXd assemble_stiffness(const Elasticity<D>& el, const test::Points<D>& X) {
+  const auto& mesh = el.mesh();
+  const int n = D * mesh.n_vertices();
+  Eigen::MatrixXd K = Eigen::MatrixXd::Zero(n, n);
+  for (int e = 0; e < mesh.n_elements(); ++e) {
+    const auto Ke = el.element_stiffness(e, X);
+    for (int a = 0; a <= D; ++a)
+      for (int b = 0; b <= D; ++b)
+        K.block(D * mesh.elements()(a, e), D * mesh.elements()(b, e), D, D) +=
+            Ke.block(D * a, D * b, D, D);
+  }
+  return K;
 }
 
 } // namespace
@@ -133,18 +155,6 @@ TEST_CASE_TEMPLATE("stiffness: linear K is -dF/dx, co-rotational R K R^T is exac
                    T, D2, D3) {
   constexpr int D = T::value;
   const auto mesh = small_body<D>(2, 2);
-  const int n = D * mesh->n_vertices();
-  auto assemble = [&](const Elasticity<D>& el, const test::Points<D>& X) {
-    Eigen::MatrixXd K = Eigen::MatrixXd::Zero(n, n);
-    const auto& T_ = mesh->elements();
-    for (int e = 0; e < mesh->n_elements(); ++e) {
-      const auto Ke = el.element_stiffness(e, X);
-      for (int a = 0; a <= D; ++a)
-        for (int b = 0; b <= D; ++b)
-          K.block(D * T_(a, e), D * T_(b, e), D, D) += Ke.block(D * a, D * b, D, D);
-    }
-    return K;
-  };
   for (const Case& c : cases<D>()) {
     CAPTURE(c.name);
     const Elasticity<D> el(*mesh, c.material);
@@ -154,7 +164,7 @@ TEST_CASE_TEMPLATE("stiffness: linear K is -dF/dx, co-rotational R K R^T is exac
     if (el.is_linear()) {
       // Anywhere: the linear model's forces are -K (x - x0).
       const test::Points<D> X = mesh->rest() + test::random_field<D>(mesh->n_vertices(), 9, 0.05);
-      const Eigen::MatrixXd K = assemble(el, X);
+      const Eigen::MatrixXd K = assemble_stiffness<D>(el, X);
       const Eigen::MatrixXd J = test::fd_jacobian<D>(F, X, 1e-6);
       CHECK((K + J).cwiseAbs().maxCoeff() <= 1e-6 * K.cwiseAbs().maxCoeff());
       CHECK((K - K.transpose()).cwiseAbs().maxCoeff() <= 1e-9 * K.cwiseAbs().maxCoeff());
@@ -162,15 +172,16 @@ TEST_CASE_TEMPLATE("stiffness: linear K is -dF/dx, co-rotational R K R^T is exac
       // A rigidly rotated rest state carries no stress, so the geometric term vanishes and
       // the warped stiffness is the exact Jacobian.
       const test::Points<D> X = affine<D>(*mesh, test::rotation<D>(1.1));
-      const Eigen::MatrixXd K = assemble(el, X);
+      const Eigen::MatrixXd K = assemble_stiffness<D>(el, X);
       const Eigen::MatrixXd J = test::fd_jacobian<D>(F, X, 1e-6);
       CHECK((K + J).cwiseAbs().maxCoeff() <= 1e-6 * K.cwiseAbs().maxCoeff());
       // At rest the warped stiffness is the linear one.
       Material lin = c.material;
       lin.model = ElasticModel::Linear;
       const Elasticity<D> linear(*mesh, lin);
-      CHECK((assemble(el, mesh->rest()) - assemble(linear, mesh->rest())).cwiseAbs().maxCoeff() <=
-            1e-9 * K.cwiseAbs().maxCoeff());
+      CHECK((assemble_stiffness<D>(el, mesh->rest()) - assemble_stiffness<D>(linear, mesh->rest()))
+                .cwiseAbs()
+                .maxCoeff() <= 1e-9 * K.cwiseAbs().maxCoeff());
     }
   }
 }
@@ -264,41 +275,6 @@ TEST_CASE_TEMPLATE("uniform stretch: energy = weight x psi of continuum elastici
 
 // --- Stable Neo-Hookean ---
 
-namespace {
-
-template <int D> std::vector<Case> neo_hookean_cases() {
-  std::vector<Case> out;
-  for (PlaneModel plane : {PlaneModel::Stress, PlaneModel::Strain}) {
-    if (D == 3 && plane == PlaneModel::Strain) continue;
-    Material m;
-    m.youngs = kE;
-    m.poisson = kNu;
-    m.thickness = kThickness;
-    m.model = ElasticModel::NeoHookean;
-    m.plane = plane;
-    out.push_back(
-        {D == 2 ? (plane == PlaneModel::Stress ? "plane-stress" : "plane-strain") : "3D", m});
-  }
-  return out;
-}
-
-template <int D>
-Eigen::MatrixXd assemble_stiffness(const Elasticity<D>& el, const test::Points<D>& X) {
-  const auto& mesh = el.mesh();
-  const int n = D * mesh.n_vertices();
-  Eigen::MatrixXd K = Eigen::MatrixXd::Zero(n, n);
-  for (int e = 0; e < mesh.n_elements(); ++e) {
-    const auto Ke = el.element_stiffness(e, X);
-    for (int a = 0; a <= D; ++a)
-      for (int b = 0; b <= D; ++b)
-        K.block(D * mesh.elements()(a, e), D * mesh.elements()(b, e), D, D) +=
-            Ke.block(D * a, D * b, D, D);
-  }
-  return K;
-}
-
-} // namespace
-
 TEST_CASE_TEMPLATE("neo-hookean: rest is stress-free, forces are -grad E, inverted states too", T,
                    D2, D3) {
   constexpr int D = T::value;
@@ -308,7 +284,7 @@ TEST_CASE_TEMPLATE("neo-hookean: rest is stress-free, forces are -grad E, invert
                             test::random_field<D>(mesh->n_vertices(), 5, 0.01);
   test::Points<D> Xm = X;
   Xm.row(1) *= -1;
-  for (const Case& c : neo_hookean_cases<D>()) {
+  for (const Case& c : cases<D>({ElasticModel::NeoHookean})) {
     CAPTURE(c.name);
     const Elasticity<D> el(*mesh, c.material);
     CHECK(std::abs(el.energy(mesh->rest())) <= 1e-20);
@@ -333,7 +309,7 @@ TEST_CASE_TEMPLATE("neo-hookean: linear elasticity at small strain, rotation inv
   const auto mesh = small_body<D>(3, 2);
   const test::Points<D> X = mesh->rest() + test::random_field<D>(mesh->n_vertices(), 13, 0.01);
   const test::Mat<D> Q = test::rotation<D>(std::acos(0.5));
-  for (const Case& c : neo_hookean_cases<D>()) {
+  for (const Case& c : cases<D>({ElasticModel::NeoHookean})) {
     CAPTURE(c.name);
     const Elasticity<D> el(*mesh, c.material);
     Material lin = c.material;
@@ -359,7 +335,7 @@ TEST_CASE_TEMPLATE("neo-hookean: linear elasticity at small strain, rotation inv
 TEST_CASE_TEMPLATE("neo-hookean stiffness: the exact -dF/dx where PSD, PSD everywhere", T, D2, D3) {
   constexpr int D = T::value;
   const auto mesh = small_body<D>(2, 2);
-  for (const Case& c : neo_hookean_cases<D>()) {
+  for (const Case& c : cases<D>({ElasticModel::NeoHookean})) {
     CAPTURE(c.name);
     const Elasticity<D> el(*mesh, c.material);
     const std::function<test::Points<D>(const test::Points<D>&)> F = [&](const test::Points<D>& X) {
