@@ -43,7 +43,8 @@ constexpr const char* kUsage =
     "        checks the output's shape; --list names the suites.\n"
     "params  prints every scene parameter with its default, unit and allowed range.\n"
     "\n"
-    "exit status: 0 ok, 1 I/O error, 2 bad input, 3 the run went numerically wrong\n";
+    "exit status: 0 ok, 1 I/O error writing outputs, 2 bad input (an unreadable scene file\n"
+    "included), 3 the run went numerically wrong\n";
 
 struct Usage : std::runtime_error {
   using std::runtime_error::runtime_error;

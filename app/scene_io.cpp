@@ -7,6 +7,7 @@
 #include "src2d/rigid_world.hpp"
 #include "src3d/generators.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -52,6 +53,28 @@ void apply_overrides(json& scene, const std::vector<std::string>& sets, const st
       value = json::parse(text);
     } catch (const json::parse_error&) {
       value = text; // a bare word is a string
+    }
+    // An array index past the end would make nlohmann fill the gap with nulls, and validation
+    // would then blame an entry the user never named: say which index and how many there are.
+    const json* node = &scene;
+    std::string at;
+    for (std::size_t pos = 1; node && pos <= ptr.size();) {
+      const std::size_t next = std::min(ptr.find('/', pos), ptr.size());
+      const std::string token = ptr.substr(pos, next - pos);
+      if (node->is_array() && !token.empty() &&
+          token.find_first_not_of("0123456789") == std::string::npos &&
+          std::stoul(token) >= node->size())
+        throw SceneError(file, at + "/" + token,
+                         "--set: index " + token + " is past the end of " + at + " (it has " +
+                             std::to_string(node->size()) +
+                             (node->size() == 1 ? " entry)" : " entries)"));
+      at += "/" + token;
+      node = node->is_object() && node->contains(token) ? &(*node)[token]
+             : node->is_array() && !token.empty() &&
+                     token.find_first_not_of("0123456789") == std::string::npos
+                 ? &(*node)[std::stoul(token)]
+                 : nullptr;
+      pos = next + 1;
     }
     try {
       scene[json::json_pointer(ptr)] = value;

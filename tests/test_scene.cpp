@@ -198,6 +198,20 @@ TEST_CASE("--set overrides a value before validation") {
   json k = bar();
   apply_overrides(k, {"/material/youngs_modulus=3"}, "scene.json");
   CHECK(error_of(k).find("/material/youngs_modulus: unknown key") != std::string::npos);
+  // An array index past the end is named as typed, not as the null entry it would create.
+  json m = bar();
+  REQUIRE(m["splines"].size() == 1);
+  std::string what;
+  try {
+    apply_overrides(m, {"/splines/3/kappa=400"}, "scene.json");
+  } catch (const SceneError& e) {
+    what = e.what();
+  }
+  CHECK(what ==
+        "scene.json: /splines/3: --set: index 3 is past the end of /splines (it has 1 entry)");
+  CHECK(m["splines"].size() == 1); // nothing was changed
+  apply_overrides(m, {"/splines/0/kappa=400"}, "scene.json");
+  CHECK(m["splines"][0]["kappa"] == 400);
 }
 
 TEST_CASE("the command line: one-line errors, exit codes, nothing half-written") {
