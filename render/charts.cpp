@@ -149,7 +149,8 @@ void render_chart(const std::vector<Line>& lines, const ChartOptions& o, const s
     line_styles.push_back(lines[i].dashed ? 2 : 1);
     line_widths.push_back(2.0 * scale);
     symbol_colours.push_back(3 + int(i));
-    symbol_scales.push_back(1.1 * scale);
+    // With a line sample as well, a small marker, so that solid and dashed stay visible.
+    symbol_scales.push_back((lines[i].line ? 0.55 : 1.1) * scale);
     symbol_numbers.push_back(1);
     symbols.push_back("\u25CF");
   }
@@ -160,7 +161,7 @@ void render_chart(const std::vector<Line>& lines, const ChartOptions& o, const s
     PLFLT lw = 0, lh = 0;
     plwidth(1.0);
     pllegend(&lw, &lh, PL_LEGEND_BACKGROUND, PL_POSITION_BOTTOM | PL_POSITION_OUTSIDE, 0.0, 0.19,
-             0.06, 0, 1, 1, rows, cols, PLINT(opt.size()), opt.data(), 0.8, 0.85, 1.6, 0.0,
+             0.09, 0, 1, 1, rows, cols, PLINT(opt.size()), opt.data(), 0.8, 0.85, 1.6, 0.0,
              text_colours.data(), text.data(), box_colours.data(), box_patterns.data(),
              box_scales.data(), box_widths.data(), line_colours.data(), line_styles.data(),
              line_widths.data(), symbol_colours.data(), symbol_scales.data(), symbol_numbers.data(),
