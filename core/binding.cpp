@@ -21,8 +21,9 @@ namespace actspline {
 //  - in 2D a vertex is one SSE2 register of two doubles; elsewhere plain loops over raw pointers.
 // Sums are exact to rounding; their order differs from a one-sum loop in the last bits only.
 // (Tried and not kept, measured with the `stages` bench: rows stored as runs of consecutive
-// vertices, no faster in place; rows sorted by vertex, no faster; float weights, which would
-// break the exact row sums that conserve momentum.)
+// vertices, no faster in place; rows sorted by vertex, no faster. Rejected unmeasured: float
+// weights, whose row sums would hold to 1e-7 rather than 1e-16, so the transfer would no longer
+// conserve total force to rounding.)
 namespace {
 
 #if defined(__SSE2__)
