@@ -8,22 +8,13 @@
 
 namespace actspline::app {
 
-render::Snapshot figure_snapshot(const Simulation<2>& sim, const json& j, const std::string& file,
-                                 const std::string& name) {
-  render::Snapshot s = render::snapshot(sim, name);
-  const auto controls = control_points<2>(j, file);
-  for (size_t i = 0; i < s.splines.size() && i < controls.size(); ++i)
-    s.splines[i].control = controls[i];
-  return s;
-}
-
-std::vector<std::string> figure(const json& j, const Scene<2>& scene, const std::string& file,
+std::vector<std::string> figure(const Scene<2>& scene, const std::string& file,
                                 const FigureRequest& req) {
   Simulation<2> sim = make_simulation(scene, file);
   const double T = req.time >= 0 ? req.time : scene.duration;
   const long steps = std::max(0L, std::lround(T / scene.spec.dt));
   for (long i = 0; i < steps; ++i) sim.step();
-  const render::Snapshot s = figure_snapshot(sim, j, file, scene.name);
+  const Snapshot<2> s = snapshot(sim, scene.name);
   std::filesystem::create_directories(req.out_dir.empty() ? "." : req.out_dir);
   const std::string base =
       (req.out_dir.empty() ? std::string(".") : req.out_dir) + "/" + scene.name + "-";

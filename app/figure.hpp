@@ -20,11 +20,7 @@ struct FigureRequest {
 /// Runs `scene` (built from the resolved JSON `j`) for round(time / dt) steps, takes a snapshot
 /// and renders what `req` asks for. Returns the paths written. Throws NumericalError if the run
 /// fails, SceneError for a 3D scene.
-std::vector<std::string> figure(const json& j, const Scene<2>& scene, const std::string& file,
+std::vector<std::string> figure(const Scene<2>& scene, const std::string& file,
                                 const FigureRequest& req);
-
-/// The snapshot of a simulation with the control polygons of the scene `j` filled in.
-render::Snapshot figure_snapshot(const Simulation<2>& sim, const json& j, const std::string& file,
-                                 const std::string& name);
 
 } // namespace actspline::app

@@ -136,7 +136,6 @@ int run_command(int argc, char** argv) {
   json j = load_scene(args, dim);
   opt.out_dir = args.out_dir;
   opt.progress = true;
-  opt.scene_json = &j;
   const std::string& file = args.scene_file;
   const json report = dim == 2 ? run<2>(build_scene<2>(j, file), file, opt)
                                : run<3>(build_scene<3>(j, file), file, opt);
@@ -181,7 +180,7 @@ int figure_command(int argc, char** argv) {
   if (dim != 2)
     throw SceneError(args.scene_file, "/dimension", "figures are drawn for 2D scenes only (got 3)");
   req.out_dir = args.out_dir;
-  for (const auto& path : figure(j, build_scene<2>(j, args.scene_file), args.scene_file, req))
+  for (const auto& path : figure(build_scene<2>(j, args.scene_file), args.scene_file, req))
     std::printf("wrote %s\n", path.c_str());
   return 0;
 }

@@ -54,7 +54,7 @@ double mean(const std::vector<double>& v) {
 
 // Everything a stored snapshot shares with the first one (topology, rest shape, binding) is
 // dropped while it waits, and put back before it is drawn.
-void strip(render::Snapshot& s) {
+void strip(Snapshot<2>& s) {
   s.X0.resize(2, 0);
   s.T.resize(3, 0);
   s.boundary.clear();
@@ -66,8 +66,8 @@ void strip(render::Snapshot& s) {
   }
 }
 
-render::Snapshot restored(const render::Snapshot& s, const render::Snapshot& base) {
-  render::Snapshot r = s;
+Snapshot<2> restored(const Snapshot<2>& s, const Snapshot<2>& base) {
+  Snapshot<2> r = s;
   r.X0 = base.X0, r.T = base.T, r.boundary = base.boundary;
   for (size_t i = 0; i < r.splines.size() && i < base.splines.size(); ++i) {
     r.splines[i].p0 = base.splines[i].p0;
@@ -205,15 +205,14 @@ bool have_ffmpeg() {
 }
 
 template <int D> struct OutputRenderer<D>::State {
-  std::vector<std::vector<Simplex<2>::Vec>> controls; // per spline (2D)
   struct Due {
     int figure;
     double time;
   };
   std::multimap<long, Due> figures_due; // step -> figure and the time it asked for
   long tl_every = 0;                    // time-lapse: steps between moments
-  std::vector<render::Snapshot> frames, moments;
-  render::Snapshot base; // the first snapshot, complete
+  std::vector<Snapshot<2>> frames, moments;
+  Snapshot<2> base; // the first snapshot, complete
   bool have_base = false;
   std::vector<double> frame_ms, figure_ms, chart_ms;
   std::vector<json> samples; // charts: metrics every k steps
@@ -223,15 +222,13 @@ template <int D> struct OutputRenderer<D>::State {
 };
 
 template <int D>
-OutputRenderer<D>::OutputRenderer(const Scene<D>& scene, const json* j, const std::string& file,
+OutputRenderer<D>::OutputRenderer(const LoadedScene<D>& scene, const std::string& file,
                                   const std::string& out_dir)
     : scene_(scene), file_(file), dir_(out_dir.empty() ? "." : out_dir) {
   active_ = scene.outputs.renders();
   if (!active_) return;
   st_ = std::make_unique<State>();
   const Outputs& o = scene.outputs;
-  if constexpr (D == 2)
-    if (j) st_->controls = control_points<2>(*j, file);
   for (int f = 0; f < int(o.figures.size()); ++f)
     for (double t : o.figures[f].times)
       st_->figures_due.insert({std::lround(t / scene.spec.dt), {f, t}});
@@ -253,9 +250,7 @@ template <int D> void OutputRenderer<D>::observe(const Simulation<D>& sim) {
     const bool moment = st.tl_every > 0 && step % st.tl_every == 0;
     if (figure || frame || moment || !st.have_base) {
       const auto ts = Clock::now();
-      render::Snapshot s = render::snapshot(sim, scene_.name);
-      for (size_t i = 0; i < s.splines.size() && i < st.controls.size(); ++i)
-        s.splines[i].control = st.controls[i];
+      Snapshot<2> s = snapshot(sim, scene_.name);
       const double snap_ms = ms_since(ts);
       if (!st.have_base) st.base = s, st.have_base = true;
       auto range = st.figures_due.equal_range(step);
@@ -276,13 +271,13 @@ template <int D> void OutputRenderer<D>::observe(const Simulation<D>& sim) {
         st.figure_ms.push_back(snap_ms + ms_since(tf));
       }
       if (frame) {
-        render::Snapshot f = s;
+        Snapshot<2> f = s;
         if (!st.frames.empty()) strip(f);
         st.frames.push_back(std::move(f));
         st.frame_ms.push_back(snap_ms);
       }
       if (moment) {
-        render::Snapshot m = s;
+        Snapshot<2> m = s;
         if (!st.moments.empty()) strip(m);
         st.moments.push_back(std::move(m));
         st.last_moment = step;
@@ -343,7 +338,7 @@ void OutputRenderer<D>::finish(const Simulation<D>& sim, json& report, json& ski
         char name[32];
         std::snprintf(name, sizeof name, "frame_%05zu", i);
         const std::string path = dir_ + "/frames/" + name + ext;
-        const render::Snapshot s = i == 0 ? st.frames[0] : restored(st.frames[i], st.base);
+        const Snapshot<2> s = i == 0 ? st.frames[0] : restored(st.frames[i], st.base);
         write_file_atomically(
             path, [&](const std::string& tmp) { render::render_figure(s, stage, opt, tmp); });
         st.frame_ms[i] += ms_since(tf);
@@ -402,7 +397,7 @@ void OutputRenderer<D>::finish(const Simulation<D>& sim, json& report, json& ski
     if (st.tl_every > 0) {
       const auto tt = Clock::now();
       if (st.last_moment != sim.steps()) {
-        render::Snapshot s = render::snapshot(sim, scene_.name);
+        Snapshot<2> s = snapshot(sim, scene_.name);
         if (!st.moments.empty()) strip(s);
         st.moments.push_back(std::move(s));
       }

@@ -3,8 +3,8 @@
 // a scene without figure outputs never creates a Cairo surface or starts PLplot.
 #pragma once
 
+#include "app/output_spec.hpp"
 #include "app/schema.hpp"
-#include "core/scene.hpp"
 
 #include <functional>
 #include <map>
@@ -33,9 +33,7 @@ bool have_ffmpeg();
 
 template <int D> class OutputRenderer {
 public:
-  /// `scene_json` (the resolved scene, may be null) gives the control polygons the figures draw.
-  OutputRenderer(const Scene<D>& scene, const json* scene_json, const std::string& file,
-                 const std::string& out_dir);
+  OutputRenderer(const LoadedScene<D>& scene, const std::string& file, const std::string& out_dir);
   ~OutputRenderer();
   OutputRenderer(const OutputRenderer&) = delete;
   OutputRenderer& operator=(const OutputRenderer&) = delete;
@@ -53,7 +51,7 @@ public:
 
 private:
   struct State;
-  const Scene<D>& scene_;
+  const LoadedScene<D>& scene_;
   std::string file_, dir_;
   bool active_ = false;
   double loop_s_ = 0;

@@ -93,7 +93,8 @@ template <int D> json state(const Simulation<D>& sim) {
   return s;
 }
 
-template <int D> json run(const Scene<D>& scene, const std::string& file, const RunOptions& opt) {
+template <int D>
+json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions& opt) {
   using Clock = std::chrono::steady_clock;
   const auto t_setup = Clock::now();
   Simulation<D> sim = make_simulation(scene, file);
@@ -143,7 +144,7 @@ template <int D> json run(const Scene<D>& scene, const std::string& file, const 
   if (every > 0) record();
   // Figure outputs: only when the scene asks for some (otherwise observe() returns at once and
   // nothing is drawn).
-  OutputRenderer<D> renderer(scene, opt.scene_json, file, opt.out_dir);
+  OutputRenderer<D> renderer(scene, file, opt.out_dir);
   std::string failure;
   try {
     renderer.observe(sim);
@@ -219,8 +220,8 @@ template <int D> json run(const Scene<D>& scene, const std::string& file, const 
   return report;
 }
 
-template json run<2>(const Scene<2>&, const std::string&, const RunOptions&);
-template json run<3>(const Scene<3>&, const std::string&, const RunOptions&);
+template json run<2>(const LoadedScene<2>&, const std::string&, const RunOptions&);
+template json run<3>(const LoadedScene<3>&, const std::string&, const RunOptions&);
 template json metrics<2>(const Simulation<2>&);
 template json metrics<3>(const Simulation<3>&);
 template json state<2>(const Simulation<2>&);

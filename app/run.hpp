@@ -1,8 +1,8 @@
 // Running a scene: the step loop, its report and its final state.
 #pragma once
 
+#include "app/output_spec.hpp"
 #include "app/schema.hpp"
-#include "core/scene.hpp"
 
 #include <string>
 
@@ -12,8 +12,6 @@ struct RunOptions {
   std::string out_dir;   ///< where report.json and state.json go
   long steps = -1;       ///< overrides the scene's duration / dt when >= 0
   bool progress = false; ///< progress line on stderr
-  /// The resolved scene JSON (may be null): the figures draw its control polygons.
-  const json* scene_json = nullptr;
 };
 
 /// Runs the scene and writes DIR/report.json (and DIR/state.json), and the figure outputs the
@@ -21,7 +19,7 @@ struct RunOptions {
 /// On a NumericalError the report says "failed", the last good state is written, and the error
 /// is rethrown for the caller to print.
 template <int D>
-json run(const Scene<D>& scene, const std::string& file, const RunOptions& options);
+json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions& options);
 
 /// Writes text to path via a temporary file and a rename: readers never see half a file.
 void write_atomically(const std::string& path, const std::string& text);

@@ -345,7 +345,7 @@ void read_size(const json& o, const std::string& file, const std::string& ptr, b
   width = w, height = h;
 }
 
-template <int D> void read_outputs(const json& o, Scene<D>& sc, const std::string& file) {
+template <int D> void read_outputs(const json& o, LoadedScene<D>& sc, const std::string& file) {
   Outputs& out = sc.outputs;
   out.state = o["state"];
   out.series_every = o["series_every"];
@@ -482,8 +482,8 @@ BindOptions bind_options(const json& t) {
   return b;
 }
 
-template <int D> Scene<D> build_scene(const json& j, const std::string& file) {
-  Scene<D> sc;
+template <int D> LoadedScene<D> build_scene(const json& j, const std::string& file) {
+  LoadedScene<D> sc;
   sc.name = std::filesystem::path(file).stem().string();
   Frame<D> frame;
   auto& m = sc.spec.material;
@@ -539,6 +539,7 @@ template <int D> Scene<D> build_scene(const json& j, const std::string& file) {
     SplineSpec<D> ss;
     ss.name = s.contains("name") ? s["name"].get<std::string>() : "spline " + std::to_string(i);
     const std::vector<Vec<D>> cps = spline_controls<D>(s, frame, file, ptr);
+    ss.control = cps;
     const std::string basis = s["basis"];
     try {
       const Spline<D> curve(cps, basis == "linear"    ? Basis::Linear
@@ -616,19 +617,6 @@ template <int D> Scene<D> build_scene(const json& j, const std::string& file) {
   return sc;
 }
 
-template <int D>
-std::vector<std::vector<typename Simplex<D>::Vec>> control_points(const json& j,
-                                                                  const std::string& file) {
-  std::vector<std::vector<Vec<D>>> out;
-  if (!present(j, "mesh")) return out; // generated bodies (letters): no control polygons given
-  Frame<D> frame;
-  make_mesh<D>(j["mesh"], file, frame);
-  for (size_t i = 0; i < j["splines"].size(); ++i)
-    out.push_back(
-        spline_controls<D>(j["splines"][i], frame, file, "/splines/" + std::to_string(i)));
-  return out;
-}
-
 template <int D> Simulation<D> make_simulation(const Scene<D>& scene, const std::string& file) {
   try {
     Simulation<D> sim(scene.mesh, scene.spec);
@@ -641,13 +629,9 @@ template <int D> Simulation<D> make_simulation(const Scene<D>& scene, const std:
   }
 }
 
-template Scene<2> build_scene<2>(const json&, const std::string&);
-template Scene<3> build_scene<3>(const json&, const std::string&);
+template LoadedScene<2> build_scene<2>(const json&, const std::string&);
+template LoadedScene<3> build_scene<3>(const json&, const std::string&);
 template Simulation<2> make_simulation<2>(const Scene<2>&, const std::string&);
 template Simulation<3> make_simulation<3>(const Scene<3>&, const std::string&);
-template std::vector<std::vector<Simplex<2>::Vec>> control_points<2>(const json&,
-                                                                     const std::string&);
-template std::vector<std::vector<Simplex<3>::Vec>> control_points<3>(const json&,
-                                                                     const std::string&);
 
 } // namespace actspline::app

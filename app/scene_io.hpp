@@ -1,8 +1,8 @@
 // Scene files: JSON in, validated against the parameter schema, out as a Scene<D>.
 #pragma once
 
+#include "app/output_spec.hpp"
 #include "app/schema.hpp"
-#include "core/scene.hpp"
 
 #include <string>
 #include <vector>
@@ -20,19 +20,12 @@ int resolve(json& scene, const std::string& file);
 
 /// Builds the mesh, splines, pins and loads of a resolved scene. Throws SceneError with the
 /// JSON pointer of the offending field (a spline outside the mesh, an inverted element, ...).
-template <int D> Scene<D> build_scene(const json& scene, const std::string& file);
+template <int D> LoadedScene<D> build_scene(const json& scene, const std::string& file);
 
 /// The binding options of a resolved "transfer" object (scheme, radius, unit, snap).
 BindOptions bind_options(const json& transfer);
 
 /// Builds the Simulation of a scene (binding happens here), mapping core errors to SceneError.
 template <int D> Simulation<D> make_simulation(const Scene<D>& scene, const std::string& file);
-
-/// The control points of every spline of a resolved scene (what eq. 1 interpolates), as given or
-/// placed in a generated body's frame; the figures draw them as the control polygon. (The core
-/// keeps only the sampled spline points.)
-template <int D>
-std::vector<std::vector<typename Simplex<D>::Vec>> control_points(const json& scene,
-                                                                  const std::string& file);
 
 } // namespace actspline::app

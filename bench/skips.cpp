@@ -303,11 +303,10 @@ json no_outputs(const bench::Options& opt) {
     if (frames) j["outputs"]["frames"] = {{"every", 1}, {"stage", "update"}, {"size", {800, 0}}};
     const std::string file = "lessons/01-contracting-bar/bar.json";
     resolve(j, file);
-    const Scene<2> sc = build_scene<2>(j, file);
+    const LoadedScene<2> sc = build_scene<2>(j, file);
     RunOptions ro;
     ro.out_dir = (tmp / (frames ? "frames" : "none")).string();
     ro.steps = steps;
-    ro.scene_json = &j;
     fs::create_directories(ro.out_dir);
     const bench::Stopwatch sw;
     const json rep = run<2>(sc, file, ro);

@@ -1,5 +1,5 @@
-// A scene: everything a run needs, in plain data. Made from JSON by app/, consumed by the run
-// loop; the core itself never reads JSON.
+// A scene: everything a simulation needs, in plain data. Made from JSON by app/ (which adds what
+// a run writes: app/output_spec.hpp), consumed by the run loop; the core itself never reads JSON.
 #pragma once
 
 #include "core/simulation.hpp"
@@ -12,65 +12,12 @@
 
 namespace actspline {
 
-/// A stage figure (or the four-panel Figure 2) at chosen times: DIR/figures/.
-struct FigureOutput {
-  std::string stage = "all";    ///< a|b|c|d|all (or binding, forces, transfer, update)
-  std::vector<double> times;    ///< [s]; each drawn after round(t / dt) steps
-  std::string format = "png";   ///< png | svg | pdf
-  int width = 1200, height = 0; ///< pixels (PNG) or points; height 0: from the body's shape
-  /// Scene window drawn [x0, y0, x1, y1] (all zero: the whole scene), e.g. one snake of many.
-  std::array<double, 4> window{0, 0, 0, 0};
-};
-
-/// One image every k steps (step 0 included) into DIR/frames/, then a video and a flipbook.
-struct FrameOutput {
-  int every = 0; ///< 0: no frames
-  std::string stage = "update";
-  std::string format = "png";
-  int width = 800, height = 0;
-  std::string video = "none"; ///< none | mp4 | gif (needs ffmpeg and PNG frames)
-  double fps = 10;            ///< frames per second of the video and the flipbook
-  bool flipbook = false;      ///< DIR/flipbook.html (needs PNG frames)
-};
-
-/// Several moments of one run overlaid, older ones fading (the paper's Figure 3).
-struct TimelapseOutput {
-  double every_s = 0;           ///< [s] between moments; 0: no time-lapse
-  std::string stage = "update"; ///< update (bodies) | forces (outlines and spline forces)
-  std::string format = "png";
-  int width = 1200, height = 0;
-};
-
-/// Line charts of the run's time series into DIR/charts/.
-struct ChartOutput {
-  int every = 0; ///< sample every k steps; 0: no charts
-  bool lengths = true, energies = true, momentum = true;
-  std::string format = "png";
-  int width = 900, height = 500;
-};
-
-/// What a run writes besides its report. Plain data: app/ reads it from the scene, app/ and
-/// render/ act on it; core never draws.
-struct Outputs {
-  bool state = true;    ///< final positions, velocities and spline points (state.json)
-  int series_every = 0; ///< record metrics every k steps into the report (0: off)
-  std::vector<FigureOutput> figures;
-  FrameOutput frames;
-  TimelapseOutput timelapse;
-  ChartOutput charts;
-  /// True when some output draws anything (otherwise a run never touches Cairo or PLplot).
-  bool renders() const {
-    return !figures.empty() || frames.every > 0 || timelapse.every_s > 0 || charts.every > 0;
-  }
-};
-
 template <int D> struct Scene {
   std::string name; ///< from the file name
   std::shared_ptr<const Mesh<D>> mesh;
   SimulationSpec<D> spec;
   double duration = 1.0; ///< [s]
   long steps = 0;        ///< number of steps (duration / dt, rounded)
-  Outputs outputs;
   /// Force fields (ground friction, a rigid world), made afresh for each simulation of the scene.
   std::vector<std::function<std::shared_ptr<ForceField<D>>(const Simulation<D>&)>> fields;
   /// Called before every step, e.g. a controller that sets alpha (Simulation::set_alpha).

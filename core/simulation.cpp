@@ -99,6 +99,7 @@ Simulation<D>::Simulation(std::shared_ptr<const Mesh<D>> mesh, SimulationSpec<D>
         st.damped = st.coef.c.maxCoeff() > 0;
         st.off_when_inactive = ss.inactive == SplineSpec<D>::Inactive::Off;
         st.activation = ss.activation;
+        st.control = ss.control;
         auto check_size = [&](const Eigen::VectorXd& a, const char* what) {
           if (a.size() != 1 && a.size() != n)
             throw Error(ss.name + ": " + what + " has " + std::to_string(a.size()) +
@@ -201,16 +202,14 @@ void Simulation<D>::compute_spline_forces(const Points& x, const Points& v, doub
       ACTSPLINE_STAGE(kSplineForces);
       // The spline moves with the mesh: p = B x, v_p = B v.
       if (s.damped)
-        s.binding.B.apply_pair(x, s.p, v, s.vp);
+        s.binding.positions(x, s.p, v, s.vp);
       else
-        s.binding.B.apply(x, s.p);
+        s.binding.positions(x, s.p);
       spline_forces<D>(s.p, s.vp, s.coef, s.alpha, s.damped, s.f);
     }
     {
       ACTSPLINE_STAGE(kTransfer);
-      // F_act = W^T f. When W = B (barycentric, consistent) the operator B just read is still in
-      // cache: reading W's identical copy instead would fetch the same weights again.
-      (s.binding.same_operator ? s.binding.B : s.binding.W).add_transpose(s.f, F);
+      s.binding.add_forces(s.f, F); // F_act = W^T f (eq. 7)
     }
   }
 }
@@ -641,6 +640,22 @@ template <int D> typename Simulation<D>::Points Simulation<D>::spline_points(int
   Points p;
   splines_[s].binding.B.apply(x_, p);
   return p;
+}
+
+template <int D>
+void Simulation<D>::current_spline_forces(int i, Points& p, Points& f,
+                                          Eigen::VectorXd& alpha) const {
+  const auto& s = splines_.at(i);
+  Points vp;
+  s.binding.positions(x_, p, v_, vp);
+  if (s.activation.kind == Activation::Kind::External)
+    alpha = s.alpha; // set by a controller: what the last step used
+  else
+    s.activation.evaluate(t_, s.s_mid, alpha);
+  if (s.off_when_inactive && !s.damped && (alpha.array() == 1.0).all())
+    f.setZero(D, p.cols()); // a relaxed muscle declared off exerts no force
+  else
+    spline_forces<D>(p, vp, s.coef, alpha, s.damped, f);
 }
 
 template <int D> typename Simulation<D>::Points Simulation<D>::activation_forces() const {

@@ -47,6 +47,9 @@ constexpr const char* name(Integrator i) {
 template <int D> struct SplineSpec {
   std::string name = "spline";
   typename Simplex<D>::Points points; ///< D x (n+1) spline points at rest
+  /// The control points the spline points were sampled from (eq. 1), kept for the figures'
+  /// control polygon; may be empty (then no polygon is drawn).
+  std::vector<typename Simplex<D>::Vec> control;
   BindOptions bind;
   /// Resolution-independent moduli (k_i = kappa / l0_i, c_i = eta / l0_i) unless raw is set.
   double kappa = 1000; ///< [N]
@@ -143,9 +146,10 @@ public:
     Binding<D> binding;
     SegmentCoefficients coef;
     Activation activation;
-    Eigen::VectorXd s_mid; ///< arc length of each segment's mid-point at rest [m]
-    Eigen::VectorXd alpha; ///< current contraction factors
-    Points p, vp, f;       ///< spline points, their velocities and forces (last computed)
+    Eigen::VectorXd s_mid;    ///< arc length of each segment's mid-point at rest [m]
+    Eigen::VectorXd alpha;    ///< current contraction factors
+    Points p, vp, f;          ///< spline points, their velocities and forces (last computed)
+    std::vector<Vec> control; ///< control points (SplineSpec::control)
     bool damped = false;
     bool off_when_inactive = false; ///< SplineSpec::Inactive::Off
     bool active = true;             ///< false: off this step (forces zero, stages skipped)
@@ -154,8 +158,13 @@ public:
   const std::vector<SplineState>& splines() const { return splines_; }
   /// Spline-point positions p = B x of spline s for the current state.
   Points spline_points(int s) const;
-  /// Total spline force transferred to the vertices, F_act = W^T f (D x #V), current state.
+  /// Total spline force transferred to the vertices, F_act = W^T f (D x #V), of the forces the
+  /// last step computed.
   Points activation_forces() const;
+  /// Spline s evaluated at the current state and time without changing anything: its points
+  /// p = B x, forces f (eqs. 4-6; zero when it is off while inactive) and alpha(t) (for an
+  /// external activation, what the controller set last).
+  void current_spline_forces(int s, Points& p, Points& f, Eigen::VectorXd& alpha) const;
 
   // --- Metrics ---
   double kinetic_energy() const;

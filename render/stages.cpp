@@ -90,7 +90,7 @@ struct Box {
   double h() const { return std::max(y1 - y0, 1e-12); }
 };
 
-Box world_box(const Snapshot& s, const FigureOptions& opt) {
+Box world_box(const Snapshot2& s, const FigureOptions& opt) {
   Box b;
   if (opt.world[2] > opt.world[0] && opt.world[3] > opt.world[1]) {
     b.add(opt.world[0], opt.world[1]);
@@ -129,7 +129,7 @@ PanelMetrics metrics(double panel_width) {
   return m;
 }
 
-double auto_panel_height(const Snapshot& s, double panel_width, const FigureOptions& opt) {
+double auto_panel_height(const Snapshot2& s, double panel_width, const FigureOptions& opt) {
   const PanelMetrics m = metrics(panel_width);
   const Box b = world_box(s, opt);
   const double plot_w = panel_width - 2 * m.pad - 2 * m.margin;
@@ -138,7 +138,7 @@ double auto_panel_height(const Snapshot& s, double panel_width, const FigureOpti
   return m.title + plot_h + 2 * m.margin + m.legend;
 }
 
-bool stacked(const Snapshot& s, const FigureOptions& opt) {
+bool stacked(const Snapshot2& s, const FigureOptions& opt) {
   const Box b = world_box(s, opt);
   return b.w() / b.h() > 2.0; // wide bodies: four panels in one column
 }
@@ -161,7 +161,7 @@ Rect plot_rect(const Rect& panel, const PanelMetrics& m) {
   return {panel.x + m.pad, panel.y + m.title, panel.w - 2 * m.pad, panel.h - m.title - m.legend};
 }
 
-ArrowScale arrow_scale(const Snapshot& s, double L_max, double decades) {
+ArrowScale arrow_scale(const Snapshot2& s, double L_max, double decades) {
   ArrowScale a;
   for (const auto& sp : s.splines)
     if (sp.f.cols() > 0) a.f_max = std::max(a.f_max, sp.f.colwise().norm().maxCoeff());
@@ -198,7 +198,7 @@ Rgb alpha_colour(double alpha, double range) {
   return t < 0 ? mix(mid, lo, -t) : mix(mid, hi, t);
 }
 
-double alpha_range(const Snapshot& s) {
+double alpha_range(const Snapshot2& s) {
   double d = 0;
   for (const auto& sp : s.splines)
     if (sp.alpha.size() > 0) d = std::max(d, (sp.alpha.array() - 1).abs().maxCoeff());
@@ -270,7 +270,7 @@ void draw_outlines(Canvas& c, const View& v, const std::vector<Outline<2>>& outl
   }
 }
 
-void draw_mesh(Canvas& c, const View& v, const Snapshot& s, const Points2& X, double u,
+void draw_mesh(Canvas& c, const View& v, const Snapshot2& s, const Points2& X, double u,
                unsigned fill, double fill_alpha) {
   triangles_path(c, v, X, s.T);
   c.fill(hex(fill), fill_alpha);
@@ -289,7 +289,7 @@ void polyline(Canvas& c, const View& v, const Points2& P) {
   }
 }
 
-void spline_by_alpha(Canvas& c, const View& v, const SplineSnapshot& sp, double range, double u) {
+void spline_by_alpha(Canvas& c, const View& v, const SplineSnapshot2& sp, double range, double u) {
   for (Eigen::Index i = 0; i + 1 < sp.p.cols(); ++i) {
     c.move_to(v.px(sp.p(0, i)), v.py(sp.p(1, i)));
     c.line_to(v.px(sp.p(0, i + 1)), v.py(sp.p(1, i + 1)));
@@ -369,7 +369,7 @@ void alpha_bar(Canvas& c, double x, double y, double w, double h, double range, 
 // -----------------------------------------------------------------------------
 
 struct Panel {
-  const Snapshot& s;
+  const Snapshot2& s;
   Rect rect;
   PanelMetrics m;
   View view;
@@ -392,7 +392,7 @@ double legend_y(const Panel& P) {
 }
 
 void stage_binding(Canvas& c, const Panel& P) {
-  const Snapshot& s = P.s;
+  const Snapshot2& s = P.s;
   const View& v = P.view;
   const double u = P.m.u;
   draw_mesh(c, v, s, s.X0, u, 0xF4F4F4, 1.0);
@@ -479,7 +479,7 @@ void stage_binding(Canvas& c, const Panel& P) {
 }
 
 void stage_forces(Canvas& c, const Panel& P) {
-  const Snapshot& s = P.s;
+  const Snapshot2& s = P.s;
   const View& v = P.view;
   const double u = P.m.u;
   draw_mesh(c, v, s, s.x, u, 0xF4F4F4, 1.0);
@@ -498,7 +498,7 @@ void stage_forces(Canvas& c, const Panel& P) {
 }
 
 void stage_transfer(Canvas& c, const Panel& P) {
-  const Snapshot& s = P.s;
+  const Snapshot2& s = P.s;
   const View& v = P.view;
   const double u = P.m.u;
   draw_mesh(c, v, s, s.x, u, 0xF4F4F4, 1.0);
@@ -536,7 +536,7 @@ void stage_transfer(Canvas& c, const Panel& P) {
 }
 
 void stage_update(Canvas& c, const Panel& P) {
-  const Snapshot& s = P.s;
+  const Snapshot2& s = P.s;
   const View& v = P.view;
   const double u = P.m.u;
   // Ghost of the rest shape: filled, outline dashed, no inner edges.
@@ -597,7 +597,7 @@ void stage_update(Canvas& c, const Panel& P) {
   }
 }
 
-void draw_panel(Canvas& c, const Snapshot& s, Stage st, const Rect& rect, const Box& world,
+void draw_panel(Canvas& c, const Snapshot2& s, Stage st, const Rect& rect, const Box& world,
                 const FigureOptions& opt) {
   const PanelMetrics m = metrics(rect.w);
   Panel P{s,
@@ -633,7 +633,7 @@ constexpr double kHeader = 40; // figure title band of the four-panel figure, ti
 
 } // namespace
 
-std::pair<int, int> figure_size(const Snapshot& s, Stage stage, const FigureOptions& opt) {
+std::pair<int, int> figure_size(const Snapshot2& s, Stage stage, const FigureOptions& opt) {
   const int W = std::max(opt.width, 64);
   if (opt.height > 0) return {W, std::max(opt.height, 64)};
   if (stage != Stage::All) return {W, int(std::lround(auto_panel_height(s, W, opt)))};
@@ -644,13 +644,13 @@ std::pair<int, int> figure_size(const Snapshot& s, Stage stage, const FigureOpti
   return {W, int(std::lround(kHeader * u + (col ? 4 : 2) * ph))};
 }
 
-View stage_view(const Snapshot& s, Stage stage, const FigureOptions& opt) {
+View stage_view(const Snapshot2& s, Stage stage, const FigureOptions& opt) {
   const auto [W, H] = figure_size(s, stage, opt);
   const PanelMetrics m = metrics(W);
   return fit(world_box(s, opt), plot_rect({0, 0, double(W), double(H)}, m), m.margin);
 }
 
-void render_figure(const Snapshot& s, Stage stage, const FigureOptions& opt,
+void render_figure(const Snapshot2& s, Stage stage, const FigureOptions& opt,
                    const std::string& path) {
   const auto [W, H] = figure_size(s, stage, opt);
   Canvas c(opt.format, W, H, path);
@@ -690,15 +690,15 @@ void render_figure(const Snapshot& s, Stage stage, const FigureOptions& opt,
 
 namespace actspline::render {
 
-std::array<double, 4> world_bounds(const Snapshot& s) {
+std::array<double, 4> world_bounds(const Snapshot2& s) {
   const Box b = world_box(s, FigureOptions{});
   return {b.x0, b.y0, b.x1, b.y1};
 }
 
-void render_timelapse(const std::vector<Snapshot>& moments, Stage stage, const FigureOptions& opt,
+void render_timelapse(const std::vector<Snapshot2>& moments, Stage stage, const FigureOptions& opt,
                       const std::string& path) {
   if (moments.empty()) throw std::runtime_error(path + ": a time-lapse needs at least one moment");
-  const Snapshot& first = moments.front();
+  const Snapshot2& first = moments.front();
   const int n = int(moments.size());
   // One box for every moment (unless the caller fixed one), and one arrow scale.
   FigureOptions o = opt;
@@ -757,7 +757,7 @@ void render_timelapse(const std::vector<Snapshot>& moments, Stage stage, const F
     draw_outlines(c, v, props, u, n > 1 ? 0.25 + 0.75 * double(k) / (n - 1) : 1.0);
   }
   for (int k = 0; k < n; ++k) {
-    const Snapshot& s = moments[k];
+    const Snapshot2& s = moments[k];
     const double w = n > 1 ? double(k) / (n - 1) : 1.0;
     const Rgb line = mix(hex(0xC8C8C8), hex(0x1A1A1A), w);
     if (stage != Stage::Forces) {

@@ -39,7 +39,7 @@ struct FigureOptions {
 
 /// The box [x0, y0, x1, y1] a figure of `s` fits by default: rest and current mesh, splines and
 /// control points.
-std::array<double, 4> world_bounds(const Snapshot& s);
+std::array<double, 4> world_bounds(const Snapshot2& s);
 
 /// How arrow lengths follow forces: L(f) = L_max log10(1 + |f|/f0) / log10(1 + f_max/f0) pixels,
 /// with f0 = f_max 10^-decades. A force 10^k times smaller than the largest is still drawn with
@@ -58,22 +58,22 @@ struct View {
 };
 
 /// The size a figure of `stage` gets with `opt` (resolves height = 0).
-std::pair<int, int> figure_size(const Snapshot& s, Stage stage, const FigureOptions& opt);
+std::pair<int, int> figure_size(const Snapshot2& s, Stage stage, const FigureOptions& opt);
 
 /// The view of the plot area of a single-stage figure (not All): what test and callers use to
 /// find a world point in the image.
-View stage_view(const Snapshot& s, Stage stage, const FigureOptions& opt);
+View stage_view(const Snapshot2& s, Stage stage, const FigureOptions& opt);
 
 /// Renders one stage (or All: the four-panel Figure 2) to `path`. Throws std::runtime_error when
 /// Cairo cannot write the file.
-void render_figure(const Snapshot& s, Stage stage, const FigureOptions& opt,
+void render_figure(const Snapshot2& s, Stage stage, const FigureOptions& opt,
                    const std::string& path);
 
 /// A time-lapse (the paper's Figure 3): the moments of one run overlaid in one panel, older ones
 /// fainter, the last drawn in full, with a legend of their times. `stage` Update draws the bodies
 /// (spline coloured by alpha), Forces their outlines and the spline forces. The mesh topology and
 /// rest shape are taken from moments.front(); later moments need only x, time and splines.
-void render_timelapse(const std::vector<Snapshot>& moments, Stage stage, const FigureOptions& opt,
+void render_timelapse(const std::vector<Snapshot2>& moments, Stage stage, const FigureOptions& opt,
                       const std::string& path);
 
 /// How many Cairo surfaces render/ has created in this process (figures, time-lapses, charts):

@@ -54,7 +54,7 @@ struct Run {
     return j;
   }
   Simulation<2> make() { return app::make_simulation(scene, kBar); }
-  render::Snapshot snap() const { return app::figure_snapshot(sim, j, kBar, "bar"); }
+  Snapshot<2> snap() const { return snapshot(sim, "bar"); }
 };
 
 using test::Image;

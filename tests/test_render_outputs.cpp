@@ -60,9 +60,9 @@ app::json bar_scene(const app::json& outputs) {
 app::json run_bar(const app::json& outputs, long steps, const fs::path& dir) {
   app::json j = bar_scene(outputs);
   app::resolve(j, kBar);
-  const Scene<2> scene = app::build_scene<2>(j, kBar);
+  const app::LoadedScene<2> scene = app::build_scene<2>(j, kBar);
   app::RunOptions o;
-  o.out_dir = dir.string(), o.steps = steps, o.scene_json = &j;
+  o.out_dir = dir.string(), o.steps = steps;
   return app::run<2>(scene, kBar, o);
 }
 
@@ -196,9 +196,9 @@ TEST_CASE("a time-lapse shows the older moments a single frame does not") {
   app::resolve(j, kBar);
   const Scene<2> scene = app::build_scene<2>(j, kBar);
   Simulation<2> sim = app::make_simulation(scene, kBar);
-  const render::Snapshot rest = render::snapshot(sim, "bar");
+  const Snapshot<2> rest = snapshot(sim, "bar");
   for (int i = 0; i < 300; ++i) sim.step(); // the ends have moved in by ~1 cm
-  const render::Snapshot now = render::snapshot(sim, "bar");
+  const Snapshot<2> now = snapshot(sim, "bar");
   render::FigureOptions opt;
   opt.width = 800, opt.height = 260;
   const fs::path both = temp_dir() / "tl_both.png", single = temp_dir() / "tl_single.png";
