@@ -29,11 +29,19 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)
 pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot) # charts: PLplot's Cairo driver
 
-# core: the dimension-templated method. Eigen only: no JSON, Cairo or Box2D.
+# Sparse Cholesky of the implicit solves: CHOLMOD (SuiteSparse) with the machine's BLAS.
+find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse REQUIRED)
+find_library(CHOLMOD_LIBRARY cholmod REQUIRED)
+find_library(SUITESPARSE_CONFIG_LIBRARY suitesparseconfig REQUIRED)
+
+# core: the dimension-templated method. Eigen (and CHOLMOD behind core/linear_solver.cpp) only:
+# no JSON, Cairo or Box2D.
 file(GLOB ACTSPLINE_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/core/*.cpp)
 add_library(actspline_core STATIC ${ACTSPLINE_CORE_SOURCES})
 target_include_directories(actspline_core PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(actspline_core PUBLIC Eigen3::Eigen)
+target_include_directories(actspline_core PRIVATE ${CHOLMOD_INCLUDE_DIR})
+target_link_libraries(actspline_core PUBLIC Eigen3::Eigen ${CHOLMOD_LIBRARY}
+                                            ${SUITESPARSE_CONFIG_LIBRARY} ${CMAKE_DL_LIBS})
 
 # src2d / src3d: mesh generators per dimension; src2d also couples bodies to a Box2D world.
 file(GLOB ACTSPLINE_SRC2D_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src2d/*.cpp)

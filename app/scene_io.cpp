@@ -581,6 +581,13 @@ template <int D> LoadedScene<D> build_scene(const json& j, const std::string& fi
                                 : SimulationSpec<D>::SplineJacobian::Exact;
   sc.spec.energy_limit = in["energy_limit"];
   sc.spec.guard_every = in["guard_every"];
+  sc.spec.solver =
+      in["solver"] == "eigen-ldlt" ? LinearSolver::Kind::EigenLDLT : LinearSolver::Kind::Cholmod;
+  sc.spec.refactor = in["refactor"] == "always" ? SimulationSpec<D>::Refactor::Always
+                                                : SimulationSpec<D>::Refactor::Adaptive;
+  sc.spec.cg_tolerance = in["cg_tolerance"];
+  sc.spec.cg_refactor = in["cg_refactor"];
+  sc.spec.cg_max_iterations = in["cg_max_iterations"];
   if (j.contains("friction") && !j["friction"].is_null()) {
     const json& f = j["friction"];
     typename GroundFriction<D>::Options fo;

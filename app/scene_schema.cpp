@@ -217,7 +217,19 @@ Schema make_integrator() {
            "energy guard: stop when kinetic + elastic + spline energy (+ rigid bodies and "
            "contact springs) exceeds it; 0 = automatic (1000 x what the splines, loads and "
            "initial state can supply), < 0 = off"),
-       integer("guard_every", 10, 1, 1000000, "energy guard: check every k steps")});
+       integer("guard_every", 10, 1, 1000000, "energy guard: check every k steps"),
+       choice("solver", "cholmod", {"cholmod", "eigen-ldlt"},
+              "sparse factorisation of implicit and static solves: CHOLMOD's supernodal "
+              "Cholesky or Eigen's simplicial LDL^T (unsymmetric matrices always use sparse LU)"),
+       choice("refactor", "adaptive", {"adaptive", "always"},
+              "implicit Euler, a matrix that changes every step: solve by conjugate gradients "
+              "preconditioned by the last factorisation and refactorise when that needs more "
+              "than cg_refactor iterations (adaptive), or factorise for every solve (always)"),
+       num("cg_tolerance", 1e-10, "", 0, 1, "relative residual at which CG stops", true),
+       integer("cg_refactor", 8, 0, 1000,
+               "CG iterations above which the next solve factorises afresh"),
+       integer("cg_max_iterations", 40, 1, 10000,
+               "CG gives up after this many iterations (and the solve factorises)")});
 }
 
 Schema make_rigid_body() {

@@ -160,7 +160,9 @@ json factor_reuse(const bench::Options& opt) {
   Simulation<2> a = make_simulation(sc, "factor_reuse");
   a.add_force_field(std::make_shared<NullField>());
   const Timed ta = time_steps(a, steps);
-  Simulation<2> b = make_simulation(sc, "factor_reuse");
+  Scene<2> sb = sc;
+  sb.spec.refactor = SimulationSpec<2>::Refactor::Always; // no conjugate-gradient shortcut
+  Simulation<2> b = make_simulation(sb, "factor_reuse");
   b.add_force_field(std::make_shared<ZeroJacobianField>());
   const Timed tb = time_steps(b, steps);
   // Alternative: a co-rotational material of the same stiffness re-assembles by design.

@@ -28,7 +28,8 @@ Elasticity<D>::Elasticity(const Mesh<D>& mesh, const Material& m) : mesh_(&mesh)
   w_ = mesh.volumes() * depth;
   mass_ = mesh.vertex_volumes() * (depth * m.density);
   G_.resize(ne);
-  Ke_.resize(ne);
+  all_.resize(ne);
+  for (int e = 0; e < ne; ++e) all_[e] = e;
   for (int e = 0; e < ne; ++e) {
     typename S::Mat Dm;
     for (int k = 0; k < D; ++k) Dm.col(k) = X.col(T(k + 1, e)) - X.col(T(0, e));
@@ -37,17 +38,6 @@ Elasticity<D>::Elasticity(const Mesh<D>& mesh, const Material& m) : mesh_(&mesh)
     auto& G = G_[e];
     G.template rightCols<D>() = Dinv.transpose();
     G.col(0) = -G.template rightCols<D>().rowwise().sum();
-    // K_e[(a,i),(b,j)] = w (lambda dN_a/dx_i dN_b/dx_j + mu (dN_a/dx_j dN_b/dx_i + delta_ij
-    // gradN_a . gradN_b)).
-    auto& K = Ke_[e];
-    for (int a = 0; a <= D; ++a)
-      for (int b = 0; b <= D; ++b) {
-        const double dot = G.col(a).dot(G.col(b));
-        for (int i = 0; i < D; ++i)
-          for (int j = 0; j < D; ++j)
-            K(a * D + i, b * D + j) = w_[e] * (lambda_ * G(i, a) * G(j, b) +
-                                               mu_ * (G(j, a) * G(i, b) + (i == j ? dot : 0.0)));
-      }
   }
 }
 
@@ -70,6 +60,25 @@ typename Elasticity<D>::S::Mat Elasticity<D>::rotation(const typename S::Mat& F)
     R << c, -s, s, c;
     return R;
   } else {
+    // Scaled Newton iteration X <- (g X + X^-T / g) / 2, g = |det X|^(-1/3) (Higham 1986): it
+    // converges quadratically to the polar factor of F for det F > 0. X^-T = cof(X) / det X.
+    const double det = F.determinant();
+    const double scale = F.squaredNorm();
+    if (det > 1e-3 * scale * std::sqrt(scale) / 5.196152422706632) { // det / (|F|/sqrt 3)^3
+      typename S::Mat X = F;
+      for (int it = 0; it < 20; ++it) {
+        typename S::Mat C;
+        C.col(0) = X.col(1).cross(X.col(2));
+        C.col(1) = X.col(2).cross(X.col(0));
+        C.col(2) = X.col(0).cross(X.col(1));
+        const double dx = X.col(0).dot(C.col(0));
+        const double g = std::cbrt(1.0 / dx);
+        const typename S::Mat Xn = 0.5 * (g * X + C / (g * dx));
+        const double change = (Xn - X).squaredNorm();
+        X = Xn;
+        if (change < 1e-18) return X; // the error is now about change^2
+      }
+    }
     Eigen::JacobiSVD<typename S::Mat> svd(F, Eigen::ComputeFullU | Eigen::ComputeFullV);
     typename S::Mat U = svd.matrixU();
     const typename S::Mat V = svd.matrixV();
@@ -120,108 +129,177 @@ template <int D> FMat<D> hessian_of_det(const Eigen::Matrix<double, D, D>& F) {
 
 } // namespace
 
-template <int D> double Elasticity<D>::neo_hookean_psi(const typename S::Mat& F) const {
-  const double J = F.determinant();
-  return 0.5 * mu_ * (F.squaredNorm() - D) - mu_ * (J - 1) + 0.5 * lambda_nh_ * (J - 1) * (J - 1);
+// One element at one state: F, and from it the stress P, the energy density psi and, for
+// stiffness, the rotation R (co-rotational; identity for the linear model) or the projected
+// F-space Hessian H (Neo-Hookean). Everything the pass derives for the element comes from this.
+template <int D> struct Elasticity<D>::Local {
+  typename S::Mat F, R, P;
+  double psi = 0;
+  Eigen::Matrix<double, D * D, D * D> H; // on vec(F), column-major
+};
+
+template <int D>
+void Elasticity<D>::evaluate(int e, const Points& X, bool hessian, Local& L) const {
+  L.F = deformation_gradient(e, X);
+  if (model_ == ElasticModel::NeoHookean) {
+    const double J = L.F.determinant();
+    const typename S::Mat C = cofactor<D>(L.F);
+    L.P = mu_ * L.F + (lambda_nh_ * (J - 1) - mu_) * C;
+    L.psi =
+        0.5 * mu_ * (L.F.squaredNorm() - D) - mu_ * (J - 1) + 0.5 * lambda_nh_ * (J - 1) * (J - 1);
+    if (hessian) {
+      // d2Psi/dF2 = mu I + lambda' g g^T + (lambda' (J - 1) - mu) d2J/dF2, g = vec(cof F),
+      // projected onto the PSD cone.
+      const Eigen::Map<const Eigen::Matrix<double, D * D, 1>> g(C.data());
+      L.H = mu_ * FMat<D>::Identity() + lambda_nh_ * g * g.transpose() +
+            (lambda_nh_ * (J - 1) - mu_) * hessian_of_det<D>(L.F);
+      Eigen::SelfAdjointEigenSolver<FMat<D>> eig(L.H);
+      if (eig.eigenvalues().minCoeff() < 0)
+        L.H = eig.eigenvectors() * eig.eigenvalues().cwiseMax(0.0).asDiagonal() *
+              eig.eigenvectors().transpose();
+    }
+    return;
+  }
+  L.R = model_ == ElasticModel::Corotational ? rotation(L.F) : S::Mat::Identity();
+  const typename S::Mat RtF = L.R.transpose() * L.F;
+  const typename S::Mat eps = 0.5 * (RtF + RtF.transpose()) - S::Mat::Identity();
+  const double tr = eps.trace();
+  L.P = L.R * (2 * mu_ * eps + lambda_ * tr * S::Mat::Identity());
+  L.psi = mu_ * eps.squaredNorm() + 0.5 * lambda_ * tr * tr;
 }
 
 template <int D>
-typename Elasticity<D>::S::Mat Elasticity<D>::neo_hookean_stress(const typename S::Mat& F) const {
-  const double J = F.determinant();
-  return mu_ * F + (lambda_nh_ * (J - 1) - mu_) * cofactor<D>(F);
+void Elasticity<D>::stiffness_product(int e, const Local& L, const Points& V,
+                                      Eigen::Matrix<double, D, D + 1>& kv) const {
+  // K v is the stress of the velocity gradient Lv = sum_b v_b g_b^T: linear and co-rotational
+  // R sigma(sym(R^T Lv)) (that is R K_e R^T v), Neo-Hookean H : Lv; then (K v)_a = w dP g_a.
+  const auto& T = mesh_->elements();
+  const auto& G = G_[e];
+  typename S::Mat Lv = S::Mat::Zero();
+  for (int b = 0; b <= D; ++b) Lv += V.col(T(b, e)) * G.col(b).transpose();
+  typename S::Mat dP;
+  if (model_ == ElasticModel::NeoHookean) {
+    const Eigen::Map<const Eigen::Matrix<double, D * D, 1>> l(Lv.data());
+    const Eigen::Matrix<double, D * D, 1> p = L.H * l;
+    dP = Eigen::Map<const typename S::Mat>(p.data());
+  } else {
+    const typename S::Mat Lr = L.R.transpose() * Lv;
+    dP = L.R * (mu_ * (Lr + Lr.transpose()) + lambda_ * Lr.trace() * S::Mat::Identity());
+  }
+  kv.noalias() = w_[e] * dP * G;
+}
+
+template <int D> void Elasticity<D>::blocks(int e, const Local& L, typename S::Blocks& K) const {
+  const auto& G = G_[e];
+  const double w = w_[e];
+  if (model_ == ElasticModel::NeoHookean) {
+    // K_ab(i, j) = w sum_{k,l} g_a(k) H(i + D k, j + D l) g_b(l).
+    for (int a = 0; a <= D; ++a) {
+      Eigen::Matrix<double, D, D* D> Ha = Eigen::Matrix<double, D, D * D>::Zero();
+      for (int k = 0; k < D; ++k) Ha += G(k, a) * L.H.template middleRows<D>(D * k);
+      for (int b = 0; b <= a; ++b) {
+        typename S::Mat& Kab = K[S::block(a, b)];
+        Kab.setZero();
+        for (int l = 0; l < D; ++l) Kab += w * G(l, b) * Ha.template middleCols<D>(D * l);
+      }
+    }
+    return;
+  }
+  // R K_ab R^T = w (lambda r_a r_b^T + mu r_b r_a^T + mu (g_a . g_b) I) with r = R g: the rest
+  // stiffness of the rotated gradients (R = I: the linear model's constant K_e).
+  Eigen::Matrix<double, D, D + 1> r;
+  r.noalias() = L.R * G;
+  for (int a = 0; a <= D; ++a)
+    for (int b = 0; b <= a; ++b) {
+      typename S::Mat& Kab = K[S::block(a, b)];
+      Kab.noalias() = (w * lambda_) * r.col(a) * r.col(b).transpose();
+      Kab.noalias() += (w * mu_) * r.col(b) * r.col(a).transpose();
+      Kab.diagonal().array() += w * mu_ * G.col(a).dot(G.col(b));
+    }
+}
+
+template <int D>
+void Elasticity<D>::pass(const Points& X, const std::vector<int>& elements, const Pass& out) const {
+  const auto& T = mesh_->elements();
+  const bool kv = out.V && out.kv_scale != 0;
+  const bool hessian = bool(out.stiffness) || kv;
+  Local L;
+  typename S::Blocks K;
+  Eigen::Matrix<double, D, D + 1> f;
+  for (int k = 0; k < int(elements.size()); ++k) {
+    const int e = elements[k];
+    evaluate(e, X, hessian, L);
+    if (out.energy) *out.energy += w_[e] * L.psi;
+    if (out.forces) {
+      f.noalias() = -w_[e] * L.P * G_[e];
+      if (kv) {
+        Eigen::Matrix<double, D, D + 1> g;
+        stiffness_product(e, L, *out.V, g);
+        f -= out.kv_scale * g;
+      }
+      for (int a = 0; a <= D; ++a) out.forces->col(T(a, e)) += f.col(a);
+    }
+    if (out.stiffness) {
+      blocks(e, L, K);
+      out.stiffness(k, K);
+    }
+  }
+}
+
+template <int D> const std::vector<int>& Elasticity<D>::all_elements() const {
+  return all_;
 }
 
 template <int D> double Elasticity<D>::energy(const Points& X) const {
-  return energy_density(X).dot(w_);
+  double E = 0;
+  Pass p;
+  p.energy = &E;
+  pass(X, all_, p);
+  return E;
 }
 
 template <int D> Eigen::VectorXd Elasticity<D>::energy_density(const Points& X) const {
   const int ne = mesh_->n_elements();
   Eigen::VectorXd psi(ne);
+  Local L;
   for (int e = 0; e < ne; ++e) {
-    typename S::Mat F = deformation_gradient(e, X);
-    if (model_ == ElasticModel::NeoHookean) {
-      psi[e] = neo_hookean_psi(F);
-      continue;
-    }
-    if (model_ == ElasticModel::Corotational) F = rotation(F).transpose() * F;
-    const typename S::Mat eps = 0.5 * (F + F.transpose()) - S::Mat::Identity();
-    const double tr = eps.trace();
-    psi[e] = mu_ * eps.squaredNorm() + 0.5 * lambda_ * tr * tr;
+    evaluate(e, X, false, L);
+    psi[e] = L.psi;
   }
   return psi;
 }
 
 template <int D> void Elasticity<D>::add_forces(const Points& X, Points& Fout) const {
-  const auto& T = mesh_->elements();
-  for (int e = 0; e < mesh_->n_elements(); ++e) {
-    const typename S::Mat F = deformation_gradient(e, X);
-    typename S::Mat P;
-    if (model_ == ElasticModel::NeoHookean) {
-      P = neo_hookean_stress(F);
-    } else {
-      typename S::Mat R = S::Mat::Identity();
-      if (model_ == ElasticModel::Corotational) R = rotation(F);
-      const typename S::Mat RtF = R.transpose() * F;
-      const typename S::Mat eps = 0.5 * (RtF + RtF.transpose()) - S::Mat::Identity();
-      P = R * (2 * mu_ * eps + lambda_ * eps.trace() * S::Mat::Identity());
-    }
-    const Eigen::Matrix<double, D, D + 1> f = -w_[e] * P * G_[e];
-    for (int k = 0; k <= D; ++k) Fout.col(T(k, e)) += f.col(k);
-  }
+  Pass p;
+  p.forces = &Fout;
+  pass(X, all_, p);
 }
 
 template <int D>
 typename Elasticity<D>::ElementMat Elasticity<D>::element_stiffness(int e, const Points& X) const {
-  if (model_ == ElasticModel::Linear) return Ke_[e];
-  if (model_ == ElasticModel::NeoHookean) {
-    // d2Psi/dF2 = mu I + lambda' g g^T + (lambda' (J - 1) - mu) d2J/dF2, g = vec(cof F),
-    // projected onto the PSD cone, then K = w B^T H B with dvec(F)/dx_(a,i) = G(j, a) at
-    // vec index i + D j.
-    const typename S::Mat F = deformation_gradient(e, X);
-    const double J = F.determinant();
-    const typename S::Mat C = cofactor<D>(F);
-    const Eigen::Map<const Eigen::Matrix<double, D * D, 1>> g(C.data());
-    FMat<D> H = mu_ * FMat<D>::Identity() + lambda_nh_ * g * g.transpose() +
-                (lambda_nh_ * (J - 1) - mu_) * hessian_of_det<D>(F);
-    Eigen::SelfAdjointEigenSolver<FMat<D>> eig(H);
-    if (eig.eigenvalues().minCoeff() < 0)
-      H = eig.eigenvectors() * eig.eigenvalues().cwiseMax(0.0).asDiagonal() *
-          eig.eigenvectors().transpose();
-    Eigen::Matrix<double, D * D, S::n_dofs> B = Eigen::Matrix<double, D * D, S::n_dofs>::Zero();
-    for (int a = 0; a <= D; ++a)
-      for (int i = 0; i < D; ++i)
-        for (int j = 0; j < D; ++j) B(i + D * j, D * a + i) = G_[e](j, a);
-    return w_[e] * B.transpose() * H * B;
-  }
-  const typename S::Mat R = rotation(deformation_gradient(e, X));
-  ElementMat Rb = ElementMat::Zero();
-  for (int a = 0; a <= D; ++a) Rb.template block<D, D>(a * D, a * D) = R;
-  return Rb * Ke_[e] * Rb.transpose();
+  Local L;
+  evaluate(e, X, true, L);
+  typename S::Blocks K;
+  blocks(e, L, K);
+  ElementMat M;
+  for (int a = 0; a <= D; ++a)
+    for (int b = 0; b <= a; ++b) {
+      M.template block<D, D>(a * D, b * D) = K[S::block(a, b)];
+      M.template block<D, D>(b * D, a * D) = K[S::block(a, b)].transpose();
+    }
+  return M;
 }
 
 template <int D>
 void Elasticity<D>::add_stiffness_product(const Points& X, const Points& V, double scale,
                                           Points& F) const {
   const auto& T = mesh_->elements();
-  Eigen::Matrix<double, S::n_dofs, 1> ve;
+  Local L;
+  Eigen::Matrix<double, D, D + 1> kv;
   for (int e = 0; e < mesh_->n_elements(); ++e) {
-    for (int k = 0; k <= D; ++k) ve.template segment<D>(k * D) = V.col(T(k, e));
-    Eigen::Matrix<double, S::n_dofs, 1> fe;
-    if (model_ == ElasticModel::Linear) {
-      fe.noalias() = Ke_[e] * ve;
-    } else if (model_ == ElasticModel::NeoHookean) {
-      fe.noalias() = element_stiffness(e, X) * ve;
-    } else {
-      const typename S::Mat R = rotation(deformation_gradient(e, X));
-      Eigen::Matrix<double, S::n_dofs, 1> local;
-      for (int k = 0; k <= D; ++k)
-        local.template segment<D>(k * D) = R.transpose() * ve.template segment<D>(k * D);
-      local = Ke_[e] * local;
-      for (int k = 0; k <= D; ++k)
-        fe.template segment<D>(k * D) = R * local.template segment<D>(k * D);
-    }
-    for (int k = 0; k <= D; ++k) F.col(T(k, e)) -= scale * fe.template segment<D>(k * D);
+    evaluate(e, X, true, L);
+    stiffness_product(e, L, V, kv);
+    for (int a = 0; a <= D; ++a) F.col(T(a, e)) -= scale * kv.col(a);
   }
 }
 

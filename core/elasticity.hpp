@@ -12,6 +12,7 @@
 
 #include "core/mesh.hpp"
 
+#include <functional>
 #include <vector>
 
 namespace actspline {
@@ -50,6 +51,7 @@ public:
   double lambda() const { return lambda_; }
   /// Integration weight of element e: rest area x thickness (2D) or rest volume (3D) [m^3].
   double weight(int e) const { return w_[e]; }
+  const Eigen::VectorXd& weights() const { return w_; }
   /// Lumped masses per vertex [kg].
   const Eigen::VectorXd& masses() const { return mass_; }
   bool is_linear() const { return model_ == ElasticModel::Linear; }
@@ -65,6 +67,20 @@ public:
   /// Neo-Hookean the energy's Hessian with its per-element F-space Hessian projected onto the
   /// positive semi-definite cone (exact where that is already positive semi-definite).
   ElementMat element_stiffness(int e, const Points& X) const;
+
+  /// What one pass over the elements computes at positions X: per element F, its rotation (or
+  /// the projected Neo-Hookean Hessian) once, and from them everything asked for.
+  struct Pass {
+    Points* forces = nullptr;  ///< forces += -dE/dX
+    const Points* V = nullptr; ///< with kv_scale: forces -= kv_scale K(X) V (Rayleigh)
+    double kv_scale = 0;
+    /// Receives each listed element's stiffness K(X) as packed lower blocks (Simplex::Blocks),
+    /// with its index in the element list.
+    std::function<void(int, const typename S::Blocks&)> stiffness;
+    double* energy = nullptr; ///< += E(X) of the listed elements [J]
+  };
+  /// One pass over `elements` (all if empty is not wanted: give the list) at X.
+  void pass(const Points& X, const std::vector<int>& elements, const Pass& out) const;
   /// Signed deformed measure over rest measure (det F) of element e; <= 0 means inverted.
   double det_F(int e, const Points& X) const;
   /// Index of the element with the smallest det F, and that value.
@@ -74,18 +90,28 @@ public:
 
   /// F = X_e G^T of element e at X.
   typename S::Mat deformation_gradient(int e, const Points& X) const;
-  /// The rotation closest to F (polar factor; inversion-safe when det F <= 0).
+  /// The rotation closest to F (polar factor; inversion-safe when det F <= 0): in 2D in closed
+  /// form, in 3D by the scaled Newton iteration for the polar factor (Higham 1986; about five
+  /// iterations of a 3 x 3 inverse, converged to round-off) and, for det F <= 1e-3 where that
+  /// converges to a reflection or slowly, by the SVD with the reflection moved to the smallest
+  /// singular value.
   typename S::Mat rotation(const typename S::Mat& F) const;
 
+  /// 0 .. #E - 1, for pass() over every element.
+  const std::vector<int>& all_elements() const;
+
 private:
-  double neo_hookean_psi(const typename S::Mat& F) const;
-  typename S::Mat neo_hookean_stress(const typename S::Mat& F) const; // dPsi/dF
+  struct Local;
+  void evaluate(int e, const Points& X, bool hessian, Local& L) const;
+  void stiffness_product(int e, const Local& L, const Points& V,
+                         Eigen::Matrix<double, D, D + 1>& kv) const;
+  void blocks(int e, const Local& L, typename S::Blocks& K) const;
   const Mesh<D>* mesh_;
   ElasticModel model_;
   double mu_, lambda_, lambda_nh_;
   Eigen::VectorXd w_, mass_;
   std::vector<Eigen::Matrix<double, D, D + 1>> G_; // shape-function gradients per element
-  std::vector<ElementMat> Ke_;                     // rest stiffness per element
+  std::vector<int> all_;
 };
 
 extern template class Elasticity<2>;

@@ -6,6 +6,8 @@
 
 #include <Eigen/Core>
 
+#include <array>
+
 #include <stdexcept>
 #include <string>
 
@@ -24,6 +26,11 @@ template <int D> struct Simplex {
   /// (D+1) x #E list of vertex indices (one column per element).
   using Elements = Eigen::Matrix<int, D + 1, Eigen::Dynamic>;
   using ElementMat = Eigen::Matrix<double, n_dofs, n_dofs>;
+  /// A symmetric element matrix as its lower D x D blocks (a, b), a >= b, packed row by row:
+  /// (0,0), (1,0), (1,1), (2,0), ... (what the element pass computes and the matrix stores).
+  static constexpr int n_blocks = (D + 1) * (D + 2) / 2;
+  using Blocks = std::array<Mat, n_blocks>;
+  static constexpr int block(int a, int b) { return a * (a + 1) / 2 + b; }
 };
 
 /// Every error the core reports to a user: a one-line message that names what is wrong.

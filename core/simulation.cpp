@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <sstream>
+#include <unordered_map>
 
 namespace actspline {
 
@@ -39,13 +40,6 @@ private:
 thread_local int g_stage = -1;
 thread_local Clock::time_point g_since;
 
-template <int D> Eigen::Map<Eigen::VectorXd> flat(typename Simplex<D>::Points& X) {
-  return {X.data(), X.size()};
-}
-template <int D> Eigen::Map<const Eigen::VectorXd> flat(const typename Simplex<D>::Points& X) {
-  return {X.data(), X.size()};
-}
-
 } // namespace
 
 #define ACTSPLINE_STAGE(name) StageScope<Timing> stage_scope_##name(timing_, g_stage, g_since, name)
@@ -64,17 +58,43 @@ Simulation<D>::Simulation(std::shared_ptr<const Mesh<D>> mesh, SimulationSpec<D>
                   std::to_string(nv) + " vertices)");
     pinned_vertex_[p] = 1;
   }
-  fixed_dof_.assign(size_t(D) * nv, 0);
-  for (int j = 0; j < nv; ++j)
-    for (int d = 0; d < D; ++d) fixed_dof_[D * j + d] = pinned_vertex_[j];
-  mass_dof_ = elastic_.masses().replicate(1, D).transpose().reshaped();
+  mass_ = elastic_.masses();
+  if (!spec_.bones.empty()) {
+    skeleton_ = std::make_unique<Skeleton<D>>(*mesh_, elastic_.weights(), spec_.bones);
+    // A bone's own elements are in its rigid body (at the bone's density): their share of the
+    // lumped masses goes. What remains at bone vertices is the tissue around them.
+    const auto& T = mesh_->elements();
+    const double rho = spec_.material.density;
+    for (int e = 0; e < mesh_->n_elements(); ++e)
+      if (skeleton_->bone_element()[e])
+        for (int k = 0; k <= D; ++k) mass_[T(k, e)] -= rho * elastic_.weight(e) / (D + 1);
+    for (int j = 0; j < nv; ++j)
+      if (mass_[j] < 1e-12 * elastic_.masses()[j]) mass_[j] = 0;
+    bone_vel_.assign(skeleton_->n_bones(), Twist{Vec::Zero(), Skeleton<D>::Ang::Zero()});
+  }
+  unknowns_ = std::make_unique<Unknowns<D>>(*mesh_, pinned_vertex_, skeleton_.get());
+  // The elements the elastic pass visits: not those whose vertices are all fixed (they never
+  // deform) nor, for rotation-invariant materials, those inside one bone (rigid: no strain).
+  const bool invariant = spec_.material.model != ElasticModel::Linear;
+  {
+    const auto& T = mesh_->elements();
+    const auto& u = *unknowns_;
+    for (int e = 0; e < mesh_->n_elements(); ++e) {
+      bool all_fixed = true, one_bone = u.bone(T(0, e)) >= 0;
+      for (int k = 0; k <= D; ++k) {
+        all_fixed = all_fixed && u.fixed(T(k, e));
+        one_bone = one_bone && u.bone(T(k, e)) == u.bone(T(0, e));
+      }
+      if (!all_fixed && !(invariant && one_bone)) active_.push_back(e);
+    }
+  }
   if (spec_.loads.cols() == 0)
     loads_.setZero(D, nv);
   else if (spec_.loads.cols() != nv)
     throw Error("loads must give one force per vertex");
   else
     loads_ = spec_.loads;
-  gravity_force_ = spec_.gravity * elastic_.masses().transpose();
+  gravity_force_ = spec_.gravity * mass_.transpose();
   has_external_ = loads_.squaredNorm() > 0 || spec_.gravity.squaredNorm() > 0;
   damping_ = spec_.material.rayleigh_mass > 0 || spec_.material.rayleigh_stiffness > 0;
 
@@ -131,30 +151,17 @@ Simulation<D>::Simulation(std::shared_ptr<const Mesh<D>> mesh, SimulationSpec<D>
       (spec_.integrator == Integrator::ImplicitEuler && spec_.implicit_splines);
   for (const auto& s : splines_)
     use_lu_ = use_lu_ || (splines_in_matrix && !s.binding.same_operator);
+  solver_ = LinearSolver(use_lu_ ? LinearSolver::Kind::LU : spec_.solver);
 
   // Energy guard: the scale of what this scene can supply (see SimulationSpec::energy_limit).
   const double size = (mesh_->upper() - mesh_->lower()).norm();
   work_scale_ = (loads_ + gravity_force_).colwise().norm().sum() * size;
+  if (skeleton_)
+    for (int b = 0; b < skeleton_->n_bones(); ++b)
+      work_scale_ += skeleton_->mass(b) * spec_.gravity.norm() * size;
   energy0_ = spline_energy();
-  x_checked_ = x_;
-  v_checked_ = v_;
-}
-
-template <int D> void Simulation<D>::set_alpha(int s, const Eigen::VectorXd& alpha) {
-  if (s < 0 || s >= int(splines_.size()))
-    throw Error("set_alpha: spline " + std::to_string(s) + " does not exist");
-  auto& sp = splines_[s];
-  const Eigen::Index n = sp.coef.l0.size();
-  if (alpha.size() != 1 && alpha.size() != n)
-    throw SplineError(s, sp.name + ": alpha has " + std::to_string(alpha.size()) +
-                             " values; give 1 or one per segment (" + std::to_string(n) + ")");
-  if (!alpha.allFinite() || alpha.minCoeff() <= 0)
-    throw SplineError(s, sp.name + ": alpha must be finite and > 0");
-  sp.activation.kind = Activation::Kind::External;
-  if (alpha.size() == 1)
-    sp.alpha.setConstant(n, alpha[0]);
-  else
-    sp.alpha = alpha;
+  u_.setZero(unknowns_->size());
+  save(checked_);
 }
 
 template <int D> void Simulation<D>::add_force_field(std::shared_ptr<ForceField<D>> field) {
@@ -172,17 +179,64 @@ template <int D> typename ForceField<D>::StepInfo Simulation<D>::step_info(bool 
   return {*mesh_, elastic_, t_, spec_.dt, implicit};
 }
 
+template <int D> void Simulation<D>::save(Checkpoint& c) const {
+  c.x = x_, c.v = v_, c.t = t_, c.steps = steps_;
+  if (skeleton_) c.q = skeleton_->state(), c.bone_vel = bone_vel_;
+}
+
+template <int D> void Simulation<D>::restore(const Checkpoint& c) {
+  x_ = c.x, v_ = c.v, t_ = c.t, steps_ = c.steps;
+  if (skeleton_) skeleton_->set_state(c.q), bone_vel_ = c.bone_vel;
+}
+
 template <int D> void Simulation<D>::set_state(const Points& x, const Points& v) {
   if (x.cols() != x_.cols() || v.cols() != v_.cols()) throw Error("set_state: wrong size");
   x_ = x;
   v_ = v;
-  x_checked_ = x_, v_checked_ = v_, t_checked_ = t_, steps_checked_ = steps_;
+  if (skeleton_) {
+    skeleton_->place(x_);
+    const auto& X = x_;
+    for (int j = 0; j < int(x_.cols()); ++j)
+      if (const int b = unknowns_->bone(j); b >= 0) {
+        const Vec c = skeleton_->centre_of_mass(b);
+        v_.col(j) = bone_vel_[b].lin + Skeleton<D>::spin(bone_vel_[b].ang, Vec(X.col(j) - c));
+      }
+  }
+  save(checked_);
   factor_valid_ = factor_valid_ && elastic_.is_linear();
   // The energy guard's "initial energy" includes a state given here (a body released squashed
   // or moving would otherwise trip the automatic bound at once).
   const double E = total_energy();
   if (std::isfinite(E)) energy0_ = std::max(energy0_, E);
-  for (const auto& f : fields_) f->checkpoint(); // the guard's rollback point, with x_checked_
+  for (const auto& f : fields_) f->checkpoint(); // the guard's rollback point, with checked_
+}
+
+template <int D>
+void Simulation<D>::set_skeleton_state(const typename Skeleton<D>::State& q,
+                                       const std::vector<Twist>& velocities) {
+  if (!skeleton_) throw Error("set_skeleton_state: the scene has no bones");
+  if (int(velocities.size()) != skeleton_->n_bones())
+    throw Error("set_skeleton_state: give one velocity per bone");
+  skeleton_->set_state(q);
+  bone_vel_ = velocities;
+  set_state(x_, v_);
+}
+
+template <int D> void Simulation<D>::set_alpha(int s, const Eigen::VectorXd& alpha) {
+  if (s < 0 || s >= int(splines_.size()))
+    throw Error("set_alpha: spline " + std::to_string(s) + " does not exist");
+  auto& sp = splines_[s];
+  const Eigen::Index n = sp.coef.l0.size();
+  if (alpha.size() != 1 && alpha.size() != n)
+    throw SplineError(s, sp.name + ": alpha has " + std::to_string(alpha.size()) +
+                             " values; give 1 or one per segment (" + std::to_string(n) + ")");
+  if (!alpha.allFinite() || alpha.minCoeff() <= 0)
+    throw SplineError(s, sp.name + ": alpha must be finite and > 0");
+  sp.activation.kind = Activation::Kind::External;
+  if (alpha.size() == 1)
+    sp.alpha.setConstant(n, alpha[0]);
+  else
+    sp.alpha = alpha;
 }
 
 template <int D>
@@ -215,7 +269,8 @@ void Simulation<D>::compute_spline_forces(const Points& x, const Points& v, doub
 }
 
 template <int D>
-void Simulation<D>::total_force(const Points& x, const Points& v, double t, Points& F) {
+void Simulation<D>::total_force(const Points& x, const Points& v, double t, Points& F,
+                                bool rayleigh, double k_scale) {
   F = loads_;
   if (spec_.gravity.squaredNorm() > 0) F += gravity_force_;
   compute_spline_forces(x, v, t, F);
@@ -223,12 +278,18 @@ void Simulation<D>::total_force(const Points& x, const Points& v, double t, Poin
     ACTSPLINE_STAGE(kExternal);
     for (const auto& f : fields_) f->add_forces(x, v, F);
   }
-  elastic_.add_forces(x, F);
-  if (damping_) {
-    const auto& m = spec_.material;
-    if (m.rayleigh_mass > 0) F -= m.rayleigh_mass * v * elastic_.masses().asDiagonal();
-    if (m.rayleigh_stiffness > 0) elastic_.add_stiffness_product(x, v, m.rayleigh_stiffness, F);
-  }
+  const auto& m = spec_.material;
+  typename Elasticity<D>::Pass pass;
+  pass.forces = &F;
+  if (rayleigh && m.rayleigh_stiffness > 0) pass.V = &v, pass.kv_scale = m.rayleigh_stiffness;
+  if (k_scale != 0)
+    // The reduction of a bone element uses the joint twists at the start of the step, with the
+    // positions x_ they belong to.
+    pass.stiffness = [&](int k, const typename S::Blocks& K) {
+      A_->add_element(k, K, k_scale, x_);
+    };
+  elastic_.pass(x, active_, pass);
+  if (rayleigh && m.rayleigh_mass > 0) F -= m.rayleigh_mass * v * mass_.asDiagonal();
 }
 
 template <int D>
@@ -241,20 +302,12 @@ Simulation<D>::jacobian_operators(const SplineState& s) const {
   return {s.binding.W, s.binding.B};
 }
 
-template <int D> void Simulation<D>::build_spline_slots() {
+template <int D> void Simulation<D>::build_matrix() {
   // The spline springs couple every vertex that receives a segment's force (rows i, i+1 of W)
-  // with every vertex that moves its end points (rows i, i+1 of B).
-  std::vector<std::pair<int, int>> couplings;
-  for (const auto& s : splines_) {
-    const auto& [W, B] = jacobian_operators(s);
-    for (int i = 0; i + 1 < B.rows(); ++i)
-      for (int r = i; r <= i + 1; ++r)
-        for (int a = W.offset[r]; a < W.offset[r + 1]; ++a)
-          for (int c = i; c <= i + 1; ++c)
-            for (int b = B.offset[c]; b < B.offset[c + 1]; ++b)
-              couplings.emplace_back(W.vertex[a], B.vertex[b]);
-  }
-  A_ = std::make_unique<SystemMatrix<D>>(*mesh_, couplings);
+  // with every vertex that moves its end points (rows i, i+1 of B): one pair term per distinct
+  // (j, k), shared by all the entries that write it.
+  std::vector<std::pair<int, int>> pairs;
+  std::unordered_map<long long, int> pair_of;
   spline_slots_.clear();
   for (const auto& s : splines_) {
     SplineSlots sl;
@@ -265,33 +318,40 @@ template <int D> void Simulation<D>::build_spline_slots() {
           for (int c = i; c <= i + 1; ++c)
             for (int b = B.offset[c]; b < B.offset[c + 1]; ++b) {
               const int j = W.vertex[a], k = B.vertex[b];
+              const long long key = (long long)j * x_.cols() + k;
+              auto [it, fresh] = pair_of.try_emplace(key, int(pairs.size()));
+              if (fresh) pairs.emplace_back(j, k);
               sl.coef.push_back(0.5 * W.weight[a] * B.weight[b] * (r == c ? 1.0 : -1.0));
-              for (int p = 0; p < D; ++p)
-                for (int q = 0; q < D; ++q) sl.slot.push_back(A_->index(D * j + p, D * k + q));
-              for (int p = 0; p < D; ++p)
-                for (int q = 0; q < D; ++q) sl.slot.push_back(A_->index(D * k + q, D * j + p));
+              sl.pair.push_back(it->second);
             }
       sl.offset.push_back(int(sl.coef.size()));
     }
     spline_slots_.push_back(std::move(sl));
   }
+  A_ = std::make_unique<ReducedMatrix<D>>(
+      *unknowns_, *mesh_, active_,
+      use_lu_ ? ReducedMatrix<D>::Storage::Full : ReducedMatrix<D>::Storage::Lower, pairs);
 }
 
 template <int D>
-void Simulation<D>::add_spline_stiffness_product(const Points& x, const Points& v, double scale,
-                                                 Points& F) const {
-  // F -= scale L^T H R v, with (L, R) the operators of the matrix's spline term.
-  Points p, pv, q;
+void Simulation<D>::add_spline_product(const Points& x, const Points& v, double scale, double k_w,
+                                       double c_w, Points& F) const {
+  // F -= scale L^T (k_w H + c_w C) R v, with (L, R) the operators of the matrix's spline term.
+  auto& p = const_cast<Points&>(p_);
+  auto& pv = const_cast<Points&>(pv_);
+  auto& q = const_cast<Points&>(q_);
   for (const auto& s : splines_) {
-    if (!s.active) continue;
+    if (!s.active || (k_w == 0 && !s.damped)) continue;
     const auto& [L, R] = jacobian_operators(s);
-    s.binding.B.apply(x, p);
+    s.binding.positions(x, p);
     R.apply(v, pv);
     q.setZero(D, p.cols());
     for (int i = 0; i + 1 < int(p.cols()); ++i) {
-      const Vec g =
-          segment_hessian<D>(p.col(i + 1) - p.col(i), s.coef.l0[i], s.coef.k[i], s.alpha[i]) *
-          (pv.col(i + 1) - pv.col(i));
+      const Vec d = p.col(i + 1) - p.col(i);
+      typename S::Mat H = S::Mat::Zero();
+      if (k_w != 0) H += k_w * segment_hessian<D>(d, s.coef.l0[i], s.coef.k[i], s.alpha[i]);
+      if (c_w != 0 && s.damped) H += c_w * segment_damping<D>(d, s.coef.c[i]);
+      const Vec g = H * (pv.col(i + 1) - pv.col(i));
       q.col(i + 1) += g;
       q.col(i) -= g;
     }
@@ -301,72 +361,55 @@ void Simulation<D>::add_spline_stiffness_product(const Points& x, const Points& 
 }
 
 template <int D>
-void Simulation<D>::assemble(const Points& x, double mass_scale, double elastic_scale,
-                             double spline_k, double spline_c, bool with_splines, double field_k,
-                             double field_c) {
-  if (!A_) build_spline_slots();
-  A_->set_zero();
-  for (int e = 0; e < mesh_->n_elements(); ++e)
-    A_->add_element(e, elastic_.element_stiffness(e, x), elastic_scale);
-  A_->add_diagonal(mass_scale * mass_dof_);
+void Simulation<D>::assemble_rest(const Points& x, double mass_scale, double spline_k,
+                                  double spline_c, bool with_splines, double field_k,
+                                  double field_c) {
+  // Reductions through bones use the joint twists of the start of the step, with the positions
+  // x_ they belong to; x gives the springs' geometry.
+  const int nv = int(x.cols());
+  for (int j = 0; j < nv; ++j)
+    if (mass_[j] > 0) A_->add_vertex(j, (mass_scale * mass_[j]) * S::Mat::Identity(), x_);
+  if (skeleton_) {
+    Eigen::VectorXd unit = Eigen::VectorXd::Zero(unknowns_->n_joint());
+    Eigen::MatrixXd Mr = Eigen::MatrixXd::Zero(unit.size(), unit.size());
+    for (int b = 0; b < skeleton_->n_bones(); ++b)
+      for (int d : skeleton_->chain(b))
+        for (int e : skeleton_->chain(b))
+          Mr(d, e) += skeleton_->mass_product(b, skeleton_->twist(d), skeleton_->twist(e));
+    A_->add_joints(mass_scale * Mr);
+  }
   if (with_splines) {
     // Spline springs: -dF_act/dx = W^T H B (H the PSD-projected segment Hessians). Symmetric
-    // when B = W (LDLT); otherwise the exact unsymmetric Jacobian goes to a sparse LU.
-    Points p;
+    // when B = W (Cholesky); otherwise the exact unsymmetric Jacobian goes to a sparse LU.
     for (size_t si = 0; si < splines_.size(); ++si) {
       const auto& s = splines_[si];
       if (!s.active) continue;
       const auto& sl = spline_slots_[si];
-      s.binding.B.apply(x, p); // the segment geometry is always that of the true spline
-      for (int i = 0; i + 1 < int(p.cols()); ++i) {
-        const Vec d = p.col(i + 1) - p.col(i);
+      s.binding.positions(x, p_); // the segment geometry is always that of the true spline
+      for (int i = 0; i + 1 < int(p_.cols()); ++i) {
+        const Vec d = p_.col(i + 1) - p_.col(i);
         typename S::Mat H = spline_k * segment_hessian<D>(d, s.coef.l0[i], s.coef.k[i], s.alpha[i]);
         if (s.damped && spline_c != 0) H += spline_c * segment_damping<D>(d, s.coef.c[i]);
-        for (int e = sl.offset[i]; e < sl.offset[i + 1]; ++e) {
-          const int* slot = &sl.slot[size_t(e) * 2 * D * D];
-          if (use_lu_)
-            for (int pq = 0; pq < D * D; ++pq)
-              A_->add_at(slot[pq], 2 * sl.coef[e] * H(pq / D, pq % D));
-          else
-            for (int pq = 0; pq < D * D; ++pq) {
-              const double v = sl.coef[e] * H(pq / D, pq % D);
-              A_->add_at(slot[pq], v);
-              A_->add_at(slot[D * D + pq], v);
-            }
-        }
+        for (int e = sl.offset[i]; e < sl.offset[i + 1]; ++e)
+          A_->add_pair(sl.pair[e], sl.coef[e] * H, x_);
       }
     }
   }
   if (field_jacobians_)
-    for (int j = 0; j < int(x.cols()); ++j) {
-      if (field_k != 0) A_->add_vertex_block(j, field_K_[j], field_k);
-      if (field_c != 0) A_->add_vertex_block(j, field_C_[j], field_c);
-    }
-  A_->eliminate(fixed_dof_);
+    for (int j = 0; j < nv; ++j)
+      if (field_k != 0 || field_c != 0)
+        A_->add_vertex(j, field_k * field_K_[j] + field_c * field_C_[j], x_);
+  A_->finish();
 }
 
 template <int D>
-void Simulation<D>::add_field_stiffness_product(const Points& v, double scale, Points& F) const {
+void Simulation<D>::add_field_damping_product(const Points& v, double scale, Points& F) const {
   if (!field_jacobians_) return;
-  for (int j = 0; j < int(v.cols()); ++j) F.col(j) -= scale * (field_K_[j] * v.col(j));
+  for (int j = 0; j < int(v.cols()); ++j) F.col(j) -= scale * (field_C_[j] * v.col(j));
 }
 
-template <int D> void Simulation<D>::factorize() {
-  if (!pattern_analyzed_) {
-    if (use_lu_)
-      lu_->analyzePattern(A_->matrix());
-    else
-      ldlt_->analyzePattern(A_->matrix());
-    pattern_analyzed_ = true;
-  }
-  bool ok;
-  if (use_lu_) {
-    lu_->factorize(A_->matrix());
-    ok = lu_->info() == Eigen::Success;
-  } else {
-    ldlt_->factorize(A_->matrix());
-    ok = ldlt_->info() == Eigen::Success;
-  }
+template <int D> bool Simulation<D>::factorize() {
+  const bool ok = solver_.factorize(A_->matrix());
   ++timing_.factorizations;
   if (!ok) {
     std::ostringstream os;
@@ -374,142 +417,328 @@ template <int D> void Simulation<D>::factorize() {
     throw NumericalError(os.str());
   }
   factor_valid_ = true;
+  refactor_next_ = false;
+  return ok;
 }
 
-template <int D> void Simulation<D>::flatten_solve(const Points& rhs, Points& out) {
-  Points r = rhs;
-  for (int j = 0; j < int(r.cols()); ++j)
-    if (pinned_vertex_[j]) r.col(j).setZero();
-  out.resize(D, r.cols());
-  if (use_lu_)
-    flat<D>(out) = lu_->solve(flat<D>(r));
-  else
-    flat<D>(out) = ldlt_->solve(flat<D>(r));
+template <int D>
+void Simulation<D>::solve(const Eigen::VectorXd& b, Eigen::VectorXd& u, bool matrix_changed) {
   ++timing_.solves;
+  if (matrix_changed) {
+    // A matrix that drifts a little from step to step: conjugate gradients preconditioned by the
+    // last factor, unless they needed too many iterations last time.
+    const bool cg = spec_.refactor == SimulationSpec<D>::Refactor::Adaptive && factor_valid_ &&
+                    !refactor_next_ && !use_lu_ && spec_.integrator == Integrator::ImplicitEuler;
+    if (cg) {
+      if (u.size() != b.size()) u.setZero(b.size());
+      const auto res = solver_.pcg(A_->matrix(), b, u, spec_.cg_tolerance, spec_.cg_max_iterations);
+      ++timing_.cg_solves;
+      timing_.cg_iterations += res.iterations;
+      if (res.converged) {
+        if (res.iterations > spec_.cg_refactor) refactor_next_ = true;
+        return;
+      }
+      ++timing_.cg_failures;
+    }
+    factorize();
+  }
+  solver_.solve(b, u);
+}
+
+template <int D>
+void Simulation<D>::add_rigid_rhs(Eigen::VectorXd& rhs, double h, bool momentum) const {
+  if (!skeleton_) return;
+  const int jo = unknowns_->joint_offset();
+  for (int b = 0; b < skeleton_->n_bones(); ++b) {
+    // The bone's velocity field as a twist about the origin: V + Omega x x.
+    const Vec c = skeleton_->centre_of_mass(b);
+    const Twist w{bone_vel_[b].lin - Skeleton<D>::spin(bone_vel_[b].ang, c), bone_vel_[b].ang};
+    for (int d : skeleton_->chain(b)) {
+      const Twist& t = skeleton_->twist(d);
+      if (momentum) rhs[jo + d] += skeleton_->mass_product(b, t, w);
+      if (h != 0) rhs[jo + d] += h * skeleton_->gravity_work(b, t, spec_.gravity);
+    }
+  }
+}
+
+template <int D>
+void Simulation<D>::add_rigid_product(const Eigen::VectorXd& u, double scale,
+                                      Eigen::VectorXd& rhs) const {
+  if (!skeleton_) return;
+  const int jo = unknowns_->joint_offset();
+  for (int b = 0; b < skeleton_->n_bones(); ++b) {
+    const Twist w = skeleton_->bone_twist(b, u.tail(unknowns_->n_joint()));
+    for (int d : skeleton_->chain(b))
+      rhs[jo + d] += scale * skeleton_->mass_product(b, skeleton_->twist(d), w);
+  }
+}
+
+template <int D> void Simulation<D>::update_bone_velocities(const Eigen::VectorXd& u) {
+  if (!skeleton_) return;
+  for (int b = 0; b < skeleton_->n_bones(); ++b) {
+    const Twist w = skeleton_->bone_twist(b, u.tail(unknowns_->n_joint()));
+    bone_vel_[b] = {w.lin + Skeleton<D>::spin(w.ang, skeleton_->centre_of_mass(b)), w.ang};
+  }
+}
+
+template <int D> void Simulation<D>::move(const Eigen::VectorXd& u, double h, Points& x) {
+  // Free vertices by h u; bone vertices by their joints (rigid to round-off, joints exact).
+  const int nv = int(x_.cols());
+  x = x_;
+  for (int j = 0; j < nv; ++j)
+    if (const int o = unknowns_->offset(j); o >= 0) x.col(j) += h * u.template segment<D>(o);
+  if (skeleton_) {
+    skeleton_->advance(u.tail(unknowns_->n_joint()), h);
+    skeleton_->place(x);
+  }
+}
+
+template <int D>
+void Simulation<D>::enforce_limits(Eigen::VectorXd& u, double h, bool matrix_changed) {
+  if (!skeleton_) return;
+  // Limits c(q) <= 0 that the step h u would pass, as c + h g . u <= 0: u -= A^-1 G lambda with
+  // lambda >= 0 (the stop pushes, never pulls), by a few rounds of an active set.
+  const auto limits = skeleton_->limits(0.5);
+  if (limits.empty()) return;
+  const int jo = unknowns_->joint_offset(), n = int(u.size());
+  std::vector<Eigen::VectorXd> AinvG(limits.size());
+  std::vector<char> active(limits.size(), 0);
+  auto predicted = [&](size_t l, const Eigen::VectorXd& w) {
+    return limits[l].c + h * limits[l].grad.dot(w.tail(n - jo));
+  };
+  const Eigen::VectorXd u0 = u;
+  for (int round = 0; round < 4; ++round) {
+    bool changed = false;
+    for (size_t l = 0; l < limits.size(); ++l)
+      if (!active[l] && predicted(l, u) > 1e-12) active[l] = 1, changed = true;
+    if (!changed) break;
+    std::vector<size_t> idx;
+    for (size_t l = 0; l < limits.size(); ++l)
+      if (active[l]) idx.push_back(l);
+    for (size_t l : idx)
+      if (AinvG[l].size() == 0) {
+        Eigen::VectorXd g = Eigen::VectorXd::Zero(n);
+        g.tail(n - jo) = limits[l].grad;
+        AinvG[l].setZero(n);
+        solve(g, AinvG[l], matrix_changed);
+        ++timing_.limit_solves;
+      }
+    // S lambda = c / h + g^T u0, S = h g^T A^-1 g.
+    const int m = int(idx.size());
+    Eigen::MatrixXd Sm(m, m);
+    Eigen::VectorXd rhs(m);
+    for (int a = 0; a < m; ++a) {
+      rhs[a] = predicted(idx[a], u0);
+      for (int c = 0; c < m; ++c)
+        Sm(a, c) = h * limits[idx[a]].grad.dot(AinvG[idx[c]].tail(n - jo));
+    }
+    const Eigen::VectorXd lambda = Sm.ldlt().solve(rhs);
+    u = u0;
+    for (int a = 0; a < m; ++a)
+      if (lambda[a] > 0)
+        u -= lambda[a] * AinvG[idx[a]];
+      else
+        active[idx[a]] = 0;
+  }
 }
 
 template <int D> void Simulation<D>::step_symplectic() {
   ACTSPLINE_STAGE(kIntegrate); // elastic forces and the update; spline stages nest inside
   const double h = spec_.dt;
-  Points F;
-  total_force(x_, v_, t_, F);
-  v_ += h * F * elastic_.masses().cwiseInverse().asDiagonal();
-  for (int j = 0; j < int(v_.cols()); ++j)
-    if (pinned_vertex_[j]) v_.col(j).setZero();
-  x_ += h * v_;
+  total_force(x_, v_, t_, F_);
+  // M_r u = P^T (M v + h F) + the bones' momentum and gravity: diagonal for free vertices, a
+  // small dense system for the joint rates.
+  G_ = v_ * mass_.asDiagonal();
+  G_ += h * F_;
+  unknowns_->restrict(G_, x_, b_);
+  add_rigid_rhs(b_, h, true);
+  u_.resize(b_.size());
+  for (int j = 0; j < int(x_.cols()); ++j)
+    if (const int o = unknowns_->offset(j); o >= 0)
+      u_.template segment<D>(o) = b_.template segment<D>(o) / mass_[j];
+  if (skeleton_) {
+    const int nj = unknowns_->n_joint();
+    Eigen::MatrixXd Mj = Eigen::MatrixXd::Zero(nj, nj);
+    Eigen::Matrix<double, D, Eigen::Dynamic> Gj;
+    for (int j = 0; j < int(x_.cols()); ++j)
+      if (const int b = unknowns_->bone(j); b >= 0 && mass_[j] > 0) {
+        unknowns_->bone_rows(b, x_.col(j), Gj);
+        Mj.noalias() += mass_[j] * Gj.transpose() * Gj;
+      }
+    for (int b = 0; b < skeleton_->n_bones(); ++b)
+      for (int d : skeleton_->chain(b))
+        for (int e : skeleton_->chain(b))
+          Mj(d, e) += skeleton_->mass_product(b, skeleton_->twist(d), skeleton_->twist(e));
+    const Eigen::LDLT<Eigen::MatrixXd> ldlt(Mj);
+    u_.tail(nj) = ldlt.solve(b_.tail(nj));
+    // Joint limits with the joints' mass matrix.
+    const auto limits = skeleton_->limits(0.5);
+    for (const auto& l : limits) {
+      const double pred = l.c + h * l.grad.dot(u_.tail(nj));
+      if (pred <= 0) continue;
+      const Eigen::VectorXd Ag = ldlt.solve(l.grad);
+      const double lambda = pred / (h * l.grad.dot(Ag));
+      u_.tail(nj) -= lambda * Ag;
+    }
+  }
+  unknowns_->prolong(u_, x_, v_);
+  update_bone_velocities(u_);
+  move(u_, h, xt_);
+  x_ = xt_;
 }
 
 template <int D> void Simulation<D>::step_implicit() {
   ACTSPLINE_STAGE(kIntegrate);
   const double h = spec_.dt, t1 = t_ + h;
   const auto& m = spec_.material;
-  // (M + h C + h^2 K) dv = h (f - h K v), with C = a_M M + b_K K.
+  // Backward Euler, linearised: (M + h C + h^2 K) v1 = M v0 + h (f0 + C v0), with f0 = f(x0, v0)
+  // and C, K the damping and stiffness of the matrix (C = a_M M + b_K K + the spline springs'
+  // and force fields' damping). The Rayleigh terms of f0 and C v0 cancel exactly, so the
+  // elastic part of f0 is evaluated without them, in the same element pass that assembles K.
+  // In reduced unknowns (core/unknowns.hpp): P^T A P u1 = P^T (M v0 + h (...)) + the bones'.
   const double mass_scale = 1 + h * m.rayleigh_mass, stiff_scale = h * m.rayleigh_stiffness + h * h;
   bool any_active = false;
   for (const auto& s : splines_) any_active = any_active || s.active;
   const bool with_splines = spec_.implicit_splines && any_active;
-  auto update_matrix = [&](const Points& x) {
-    // The matrix M + h C + h^2 K of a linear material at a fixed dt never changes: reuse its
-    // factor while nothing else (spline springs, force-field blocks) entered it.
-    const bool plain = elastic_.is_linear() && !with_splines && !field_jacobians_;
-    if (plain && factor_valid_ && factor_plain_ && factor_dt_ == h) return;
-    assemble(x, mass_scale, stiff_scale, h * h, h, with_splines, h * h, h);
-    factorize();
-    factor_dt_ = h;
-    factor_plain_ = plain;
-  };
-  Points F, rhs, dv;
-  total_force(x_, v_, t1, F);
-  rhs = F;
-  elastic_.add_stiffness_product(x_, v_, h, rhs); // f - h K v, K the same stiffness as in A:
-  if (with_splines) add_spline_stiffness_product(x_, v_, h, rhs); // elastic + spline springs
-  add_field_stiffness_product(v_, h, rhs);                        // + force-field blocks
-  update_matrix(x_);
-  flatten_solve(h * rhs, dv);
-  Points v1 = v_ + dv;
+  if (!A_) build_matrix();
+  // The matrix M + h C + h^2 K of a linear material at a fixed dt never changes: reuse its
+  // factor while nothing else (spline springs, force-field blocks) entered it.
+  const bool plain = elastic_.is_linear() && !with_splines && !field_jacobians_;
+  const bool reuse = plain && factor_valid_ && factor_plain_ && factor_dt_ == h;
+  if (!reuse) A_->set_zero();
+  total_force(x_, v_, t1, F_, /*rayleigh=*/false, reuse ? 0.0 : stiff_scale);
+  if (with_splines) add_spline_product(x_, v_, -1.0, 0.0, 1.0, F_); // + C_s v0
+  add_field_damping_product(v_, -1.0, F_);                          // + C_f v0
+  G_ = v_ * mass_.asDiagonal();
+  G_ += h * F_;
+  unknowns_->restrict(G_, x_, b_);
+  add_rigid_rhs(b_, h, true);
+  if (!reuse) assemble_rest(x_, mass_scale, h * h, h, with_splines, h * h, h);
+  const long factorizations = timing_.factorizations;
+  solve(b_, u_, !reuse);
+  if (timing_.factorizations > factorizations) factor_plain_ = plain, factor_dt_ = h;
+  enforce_limits(u_, h, !reuse);
   ++timing_.newton_iterations;
-  // Further Newton steps on r(v1) = M (v1 - v) - h f(x + h v1, v1).
-  const double ref = h * F.norm() + 1e-300;
-  Points g, gt;
-  auto residual = [&](const Points& vt, Points& out) {
-    total_force(x_ + h * vt, vt, t1, F);
-    out = (vt - v_) * elastic_.masses().asDiagonal() - h * F;
-    for (int j = 0; j < int(out.cols()); ++j)
-      if (pinned_vertex_[j]) out.col(j).setZero();
-    return out.norm();
-  };
-  // Line search: from `from` (residual norm r) along dv, keep the first of s = 1, 1/2, ... 1/128
-  // whose residual is smaller (or the last); v1, g and r become the accepted point.
-  bool have_g = false;
-  double r = 0;
-  auto search = [&](const Points& from, const Points& step) {
-    double s = 1, rt = 0;
-    for (int ls = 0;; ++ls) {
-      rt = residual(from + s * step, gt);
-      if (rt < r || ls == 7) break;
-      s *= 0.5;
+
+  // Further Newton steps on r(u) = P^T (M (P u - v0) - h f(x(u), P u)) + the bones' part.
+  if (spec_.newton_iterations > 1 || spec_.newton_line_search) {
+    const double ref = h * F_.norm() + 1e-300;
+    const typename Skeleton<D>::State q0 =
+        skeleton_ ? skeleton_->state() : typename Skeleton<D>::State{};
+    auto residual = [&](const Eigen::VectorXd& u, Eigen::VectorXd& r, bool matrix) {
+      move(u, h, xt_);
+      if (skeleton_) skeleton_->set_state(q0);
+      unknowns_->prolong(u, x_, vt_);
+      if (matrix) A_->set_zero();
+      total_force(xt_, vt_, t1, F_, true, matrix ? stiff_scale : 0.0);
+      G_ = (vt_ - v_) * mass_.asDiagonal();
+      G_ -= h * F_;
+      unknowns_->restrict(G_, x_, r);
+      if (skeleton_) {
+        add_rigid_product(u, 1 + h * m.rayleigh_mass, r);
+        Eigen::VectorXd p = Eigen::VectorXd::Zero(r.size());
+        add_rigid_rhs(p, h, true);
+        r -= p;
+      }
+      if (matrix) assemble_rest(xt_, mass_scale, h * h, h, with_splines, h * h, h);
+      return r.norm();
+    };
+    double rn = 0;
+    bool have_r = false;
+    auto search = [&](const Eigen::VectorXd& from, const Eigen::VectorXd& step) {
+      double s = 1, rt = 0;
+      Eigen::VectorXd ut;
+      for (int ls = 0;; ++ls) {
+        ut = from + s * step;
+        rt = residual(ut, r_, false);
+        if (rt < rn || ls == 7) break;
+        s *= 0.5;
+      }
+      u_ = ut, rn = rt, have_r = true;
+    };
+    if (spec_.newton_line_search) {
+      // The search starts where the linearised step starts: the free vertices' velocities v0
+      // (and the joints at rest: their residual is measured exactly either way).
+      Eigen::VectorXd u0 = Eigen::VectorXd::Zero(u_.size());
+      for (int j = 0; j < int(x_.cols()); ++j)
+        if (const int o = unknowns_->offset(j); o >= 0) u0.template segment<D>(o) = v_.col(j);
+      rn = residual(u0, r_, false);
+      search(u0, Eigen::VectorXd(u_ - u0));
     }
-    v1 = from + s * step, g = gt, r = rt, have_g = true;
-  };
-  if (spec_.newton_line_search) {
-    r = residual(v_, g); // the residual at v1 = v, where the linearised first step starts
-    search(v_, dv);
+    for (int it = 1; it < spec_.newton_iterations; ++it) {
+      const bool update = !plain;
+      if (!have_r || update) rn = residual(u_, r_, update);
+      if (rn <= spec_.newton_tolerance * ref) break;
+      du_.setZero(u_.size());
+      solve(Eigen::VectorXd(-r_), du_, update);
+      if (update) factor_plain_ = false;
+      ++timing_.newton_iterations;
+      have_r = false;
+      if (spec_.newton_line_search)
+        search(Eigen::VectorXd(u_), du_);
+      else
+        u_ += du_;
+    }
   }
-  for (int it = 1; it < spec_.newton_iterations; ++it) {
-    if (!have_g) r = residual(v1, g);
-    if (r <= spec_.newton_tolerance * ref) break;
-    update_matrix(x_ + h * v1);
-    flatten_solve(-g, dv);
-    ++timing_.newton_iterations;
-    have_g = false;
-    if (spec_.newton_line_search)
-      search(Points(v1), dv);
-    else
-      v1 += dv;
-  }
-  v_ = v1;
-  x_ += h * v_;
+  unknowns_->prolong(u_, x_, v_);
+  update_bone_velocities(u_);
+  move(u_, h, xt_);
+  x_ = xt_;
 }
 
 template <int D> void Simulation<D>::step_static() {
   ACTSPLINE_STAGE(kIntegrate);
   const double t1 = t_ + spec_.dt;
+  if (!A_) build_matrix();
   // Newton on f(x) = 0 with the (warped) stiffness plus a tiny mass shift mu M that keeps the
   // matrix definite for free bodies; self-equilibrated spline forces have no component along the
   // rigid modes, so the shift does not move the solution.
-  const double mu = 1e-10 * elastic_.element_stiffness(0, x_).diagonal().mean() /
-                    (elastic_.masses().mean() + 1e-300);
-  const Points zero = Points::Zero(D, x_.cols());
-  Points F, dx, trial, Ft;
-  auto free_norm = [&](Points G) {
-    for (int j = 0; j < int(G.cols()); ++j)
-      if (pinned_vertex_[j]) G.col(j).setZero();
-    return G.norm();
+  const double mu =
+      1e-10 * elastic_.element_stiffness(0, x_).diagonal().mean() / (mass_.mean() + 1e-300);
+  vt_.setZero(D, x_.cols());
+  auto residual = [&](const Points& x, Eigen::VectorXd& r, bool matrix) {
+    if (matrix) A_->set_zero();
+    total_force(x, vt_, t1, F_, false, matrix ? 1.0 : 0.0);
+    unknowns_->restrict(F_, x, r);
+    add_rigid_rhs(r, 1.0, false); // gravity on the bones' volume
+    if (matrix) assemble_rest(x, mu, 1.0, 0.0, true, 1.0, 0.0);
+    return r.norm();
   };
-  total_force(x_, zero, t1, F);
-  double r = free_norm(F);
+  double rn = residual(x_, b_, false);
   for (int it = 0; it < spec_.static_iterations; ++it) {
     // Converged when the residual is small against the applied forces (their W^T f is current).
     Points applied = loads_ + activation_forces();
     if (spec_.gravity.squaredNorm() > 0) applied += gravity_force_;
-    const double ref = applied.norm() + 1e-12 * mesh_->mean_edge_length() * spec_.material.youngs;
-    if (r <= spec_.newton_tolerance * ref) break;
-    assemble(x_, mu, 1.0, 1.0, 0.0, true, 1.0, 0.0);
+    double ref = applied.norm() + 1e-12 * mesh_->mean_edge_length() * spec_.material.youngs;
+    if (skeleton_)
+      for (int b = 0; b < skeleton_->n_bones(); ++b)
+        ref += skeleton_->mass(b) * spec_.gravity.norm();
+    if (rn <= spec_.newton_tolerance * ref) break;
+    residual(x_, b_, true);
     factorize();
-    flatten_solve(F, dx);
+    factor_plain_ = false;
+    du_.setZero(b_.size());
+    solver_.solve(b_, du_);
+    ++timing_.solves;
+    enforce_limits(du_, 1.0, false);
     ++timing_.newton_iterations;
     // Backtracking on the residual norm.
-    double s = 1.0;
+    const typename Skeleton<D>::State q0 =
+        skeleton_ ? skeleton_->state() : typename Skeleton<D>::State{};
+    double s = 1.0, rt = 0;
     for (int ls = 0; ls < 12; ++ls, s *= 0.5) {
-      trial = x_ + s * dx;
-      total_force(trial, zero, t1, Ft);
-      if (free_norm(Ft) < r || ls == 11) break;
+      if (skeleton_) skeleton_->set_state(q0);
+      move(du_, s, xt_);
+      rt = residual(xt_, r_, false);
+      if (rt < rn || ls == 11) break;
     }
-    x_ = trial;
-    F = Ft;
-    r = free_norm(F);
+    x_ = xt_;
+    b_ = r_;
+    rn = rt;
   }
   v_.setZero();
+  if (skeleton_)
+    for (auto& w : bone_vel_) w.lin.setZero(), w.ang.setZero();
 }
 
 template <int D> void Simulation<D>::check(const char* stage, const Points& x_good) const {
@@ -552,9 +781,9 @@ template <int D> void Simulation<D>::fail(const std::string& what, const Points&
 }
 
 template <int D> void Simulation<D>::step() {
-  x_good_ = x_, v_good_ = v_; // the state to restore if the step fails (storage reused)
-  const Points& x_good = x_good_;
-  const Points& v_good = v_good_;
+  save(good_); // the state to restore if the step fails (storage reused)
+  const Points& x_good = good_.x;
+  const Points& v_good = good_.v;
   const bool implicit = spec_.integrator != Integrator::SymplecticEuler;
   try {
     if (!fields_.empty()) {
@@ -591,8 +820,7 @@ template <int D> void Simulation<D>::step() {
       for (const auto& f : fields_) f->end_step(info, x_good, v_good, x_, v_);
     }
   } catch (const NumericalError&) {
-    x_ = x_good;
-    v_ = v_good;
+    restore(good_);
     throw;
   }
   t_ += spec_.dt;
@@ -622,7 +850,7 @@ template <int D> void Simulation<D>::check_energy() {
   const double E = total_energy();
   const double limit = energy_limit();
   if (std::isfinite(E) && E <= limit) {
-    x_checked_ = x_, v_checked_ = v_, t_checked_ = t_, steps_checked_ = steps_;
+    save(checked_);
     for (const auto& f : fields_) f->checkpoint();
     return;
   }
@@ -631,7 +859,7 @@ template <int D> void Simulation<D>::check_energy() {
      << " J exceeds the bound " << limit << " J (growing without a source)";
   const Points x_bad = x_;
   // Keep the last state that passed the guard: that is what a failed run writes to disk.
-  x_ = x_checked_, v_ = v_checked_, t_ = t_checked_, steps_ = steps_checked_;
+  restore(checked_);
   for (const auto& f : fields_) f->restore();
   fail(os.str(), x_bad.allFinite() ? x_bad : x_);
 }
@@ -671,7 +899,14 @@ template <int D> double Simulation<D>::total_energy() const {
 }
 
 template <int D> double Simulation<D>::kinetic_energy() const {
-  return 0.5 * v_.colwise().squaredNorm().dot(elastic_.masses().transpose());
+  double E = 0.5 * v_.colwise().squaredNorm().dot(mass_.transpose());
+  if (skeleton_)
+    for (int b = 0; b < skeleton_->n_bones(); ++b) {
+      const auto& w = bone_vel_[b];
+      E += 0.5 * skeleton_->mass(b) * w.lin.squaredNorm() +
+           0.5 * w.ang.dot(skeleton_->inertia(b) * w.ang);
+    }
+  return E;
 }
 
 template <int D> double Simulation<D>::spline_energy() const {
@@ -682,22 +917,23 @@ template <int D> double Simulation<D>::spline_energy() const {
 }
 
 template <int D> typename Simulation<D>::Vec Simulation<D>::linear_momentum() const {
-  return v_ * elastic_.masses();
+  Vec p = v_ * mass_;
+  if (skeleton_)
+    for (int b = 0; b < skeleton_->n_bones(); ++b) p += skeleton_->mass(b) * bone_vel_[b].lin;
+  return p;
 }
 
 template <int D> Eigen::VectorXd Simulation<D>::angular_momentum() const {
-  const auto& m = elastic_.masses();
-  if constexpr (D == 2) {
-    double L = 0;
-    for (int j = 0; j < int(x_.cols()); ++j)
-      L += m[j] * (x_(0, j) * v_(1, j) - x_(1, j) * v_(0, j));
-    return Eigen::VectorXd::Constant(1, L);
-  } else {
-    Eigen::Vector3d L = Eigen::Vector3d::Zero();
-    for (int j = 0; j < int(x_.cols()); ++j)
-      L += m[j] * Eigen::Vector3d(x_.col(j)).cross(Eigen::Vector3d(v_.col(j)));
-    return L;
-  }
+  const auto& m = mass_;
+  typename Skeleton<D>::Ang L = Skeleton<D>::Ang::Zero();
+  for (int j = 0; j < int(x_.cols()); ++j)
+    L += m[j] * Skeleton<D>::torque(Vec(x_.col(j)), Vec(v_.col(j)));
+  if (skeleton_)
+    for (int b = 0; b < skeleton_->n_bones(); ++b)
+      L +=
+          skeleton_->mass(b) * Skeleton<D>::torque(skeleton_->centre_of_mass(b), bone_vel_[b].lin) +
+          skeleton_->inertia(b) * bone_vel_[b].ang;
+  return L;
 }
 
 template <int D> double Simulation<D>::max_displacement() const {

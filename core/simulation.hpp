@@ -9,12 +9,12 @@
 #include "core/binding.hpp"
 #include "core/elasticity.hpp"
 #include "core/force_field.hpp"
+#include "core/linear_solver.hpp"
+#include "core/reduced_matrix.hpp"
+#include "core/skeleton.hpp"
 #include "core/spline.hpp"
 #include "core/spline_forces.hpp"
-#include "core/system_matrix.hpp"
-
-#include <Eigen/SparseCholesky>
-#include <Eigen/SparseLU>
+#include "core/unknowns.hpp"
 
 #include <array>
 #include <memory>
@@ -97,6 +97,19 @@ template <int D> struct SimulationSpec {
   /// < 0: off. Checked every `guard_every` steps.
   double energy_limit = 0;
   int guard_every = 10;
+  /// Rigid bones on joints (core/skeleton.hpp); their vertices follow the joints.
+  std::vector<BoneSpec<D>> bones;
+  /// The sparse factorisation of implicit and static solves.
+  LinearSolver::Kind solver = LinearSolver::Kind::Cholmod;
+  /// When the implicit matrix changes (co-rotational, Neo-Hookean, spline springs, force-field
+  /// blocks): `Always` factorises it for every solve (exact); `Adaptive` solves it by conjugate
+  /// gradients preconditioned by the last factorisation and factorises afresh only when that
+  /// took more than `cg_refactor` iterations or did not converge (the matrix has drifted).
+  /// Static solves always factorise.
+  enum class Refactor { Always, Adaptive } refactor = Refactor::Adaptive;
+  double cg_tolerance = 1e-10; ///< relative residual |b - A x| / |b| at which CG stops
+  int cg_refactor = 8;         ///< CG iterations above which the next solve refactorises
+  int cg_max_iterations = 40;  ///< CG gives up (and the solve factorises) after this many
 };
 
 /// Names of the timed stages, in the order they run.
@@ -131,6 +144,8 @@ public:
   const Points& v() const { return v_; }
   double time() const { return t_; }
   long steps() const { return steps_; }
+  /// Sets positions and velocities. With a skeleton, the bones keep their state
+  /// (set_skeleton_state) and the entries of their vertices are replaced by the bones' motion.
   void set_state(const Points& x, const Points& v);
   /// Replaces spline s's contraction factors (one value, or one per segment) until the next
   /// call: for controllers that compute alpha outside the scene's activation. The spline's
@@ -166,7 +181,21 @@ public:
   /// external activation, what the controller set last).
   void current_spline_forces(int s, Points& p, Points& f, Eigen::VectorXd& alpha) const;
 
+  // --- Skeleton ---
+  /// Null when the scene has no bones.
+  const Skeleton<D>* skeleton() const { return skeleton_.get(); }
+  /// Each bone's velocity: lin is its centre of mass's, ang its angular velocity (world).
+  const std::vector<typename Skeleton<D>::Twist>& bone_velocities() const { return bone_vel_; }
+  /// Sets the joints' coordinates and the bones' velocities (v_com, omega), and moves the bone
+  /// vertices accordingly.
+  void set_skeleton_state(const typename Skeleton<D>::State& q,
+                          const std::vector<typename Skeleton<D>::Twist>& velocities);
+  /// Elements the elastic pass visits (all but those with every vertex fixed and, for rotation
+  /// invariant materials, those inside one bone).
+  const std::vector<int>& active_elements() const { return active_; }
+
   // --- Metrics ---
+  /// Of the vertices' lumped masses and of the bones' rigid bodies.
   double kinetic_energy() const;
   double elastic_energy() const { return elastic_.energy(x_); }
   double spline_energy() const;
@@ -188,27 +217,51 @@ public:
     long factorizations = 0; ///< numeric factorisations of the implicit matrix
     long solves = 0;         ///< linear solves
     long newton_iterations = 0;
-    long guard_checks = 0; ///< energy evaluations of the guard
+    long guard_checks = 0;  ///< energy evaluations of the guard
+    long cg_solves = 0;     ///< solves by CG with a factor of an earlier matrix
+    long cg_iterations = 0; ///< their iterations in total
+    long cg_failures = 0;   ///< CG solves that needed a fresh factorisation instead
+    long limit_solves = 0;  ///< extra solves for active joint limits
   };
   const Timing& timing() const { return timing_; }
   /// (stage or work, reason) pairs for what this scene does not need.
   std::vector<std::pair<std::string, std::string>> skipped() const;
 
 private:
+  using Twist = typename Skeleton<D>::Twist;
   void compute_spline_forces(const Points& x, const Points& v, double t, Points& Fact);
-  void total_force(const Points& x, const Points& v, double t, Points& F);
-  /// A = mass_scale M + elastic_scale K(x) [+ spline_k W^T H B + spline_c W^T C_s B].
-  /// ... + field_k K_fields + field_c C_fields (the force fields' vertex blocks of this step).
-  void assemble(const Points& x, double mass_scale, double elastic_scale, double spline_k,
-                double spline_c, bool with_splines, double field_k, double field_c);
-  void build_spline_slots();
-  /// F -= scale (spline stiffness of the matrix) v, consistent with assemble().
-  void add_spline_stiffness_product(const Points& x, const Points& v, double scale,
-                                    Points& F) const;
-  /// (left, right) operators of the spline Jacobian left^T H right, per spline_jacobian.
+  /// F = f(x, v) at time t: loads, gravity, splines, fields, elasticity (and, with `rayleigh`,
+  /// Rayleigh damping). With `pass`, the elastic pass also hands each element's stiffness to
+  /// the matrix (scaled by k_scale).
+  void total_force(const Points& x, const Points& v, double t, Points& F, bool rayleigh = true,
+                   double k_scale = 0);
+  /// A_r = P^T (mass_scale M + elastic_scale K(x) [+ spline_k K_s + spline_c C_s] + field_k
+  /// K_f + field_c C_f) P + mass_scale M_rigid. With elastic_scale != 0 the elastic stiffness
+  /// comes from total_force(..., k_scale) (one element pass), not from here.
+  void assemble_rest(const Points& x, double mass_scale, double spline_k, double spline_c,
+                     bool with_splines, double field_k, double field_c);
+  void build_matrix();
+  /// F -= scale L^T (k_w H + c_w C) R v for the spline springs in the matrix (H stiffness, C
+  /// damping blocks; (L, R) the operators of jacobian_operators()).
+  void add_spline_product(const Points& x, const Points& v, double scale, double k_w, double c_w,
+                          Points& F) const;
   std::pair<const RowOperator<D>&, const RowOperator<D>&>
   jacobian_operators(const SplineState& s) const;
-  void factorize();
+  bool factorize();
+  /// u = A_r^-1 b, factorising or by CG with the last factor (spec_.refactor); u holds the
+  /// initial guess for CG.
+  void solve(const Eigen::VectorXd& b, Eigen::VectorXd& u, bool matrix_changed);
+  /// Joint limits: corrects u (a solution of A_r u = b) so that no limit is passed after h u.
+  void enforce_limits(Eigen::VectorXd& u, double h, bool matrix_changed);
+  /// Reduced momentum-like terms of the bones: rhs += sum_b (projection of the bone's velocity
+  /// field onto each joint rate) [+ h gravity on the bone volume].
+  void add_rigid_rhs(Eigen::VectorXd& rhs, double h, bool momentum) const;
+  /// rhs += scale M_rigid u (the bones' rigid mass times joint rates).
+  void add_rigid_product(const Eigen::VectorXd& u, double scale, Eigen::VectorXd& rhs) const;
+  /// Positions after moving by h u from the start of the step (free vertices x0 + h v, bones by
+  /// their joints); leaves the skeleton at that configuration.
+  void move(const Eigen::VectorXd& u, double h, Points& x);
+  void update_bone_velocities(const Eigen::VectorXd& u);
   void step_symplectic();
   void step_implicit();
   void step_static();
@@ -217,49 +270,58 @@ private:
   double energy_limit() const;
   [[noreturn]] void fail(const std::string& what, const Points& x_diag) const;
   typename ForceField<D>::StepInfo step_info(bool implicit) const;
-  void add_field_stiffness_product(const Points& v, double scale, Points& F) const;
-  void flatten_solve(const Points& rhs, Points& out);
+  void add_field_damping_product(const Points& v, double scale, Points& F) const;
 
   std::shared_ptr<const Mesh<D>> mesh_;
   SimulationSpec<D> spec_;
   Elasticity<D> elastic_;
+  std::unique_ptr<Skeleton<D>> skeleton_;
+  std::unique_ptr<Unknowns<D>> unknowns_;
   std::vector<SplineState> splines_;
   Points x_, v_, loads_, gravity_force_;
-  std::vector<char> pinned_vertex_, fixed_dof_;
-  Eigen::VectorXd mass_dof_;
+  std::vector<char> pinned_vertex_;
+  Eigen::VectorXd mass_;    // lumped vertex masses (a bone's own elements excluded)
+  std::vector<int> active_; // elements of the elastic pass
   double t_ = 0;
   long steps_ = 0;
   bool damping_ = false;      // Rayleigh damping present
   bool has_external_ = false; // loads or gravity
+  std::vector<Twist> bone_vel_;
 
   // Implicit solver state.
-  std::unique_ptr<SystemMatrix<D>> A_;
-  // Per spline and segment: the (coefficient, first value slot) pairs of W^T H B, see assemble.
+  std::unique_ptr<ReducedMatrix<D>> A_;
+  // Per spline and segment: the (coefficient, pair term) entries of W^T H B, see assemble.
   struct SplineSlots {
     std::vector<int> offset{0}; // entries of segment i: offset[i] .. offset[i+1]
     std::vector<double> coef;   // 0.5 w_rj b_ck (+1 if r == c else -1)
-    std::vector<int> slot;      // D*D slots of block (j,k), then D*D of block (k,j)
+    std::vector<int> pair;      // pair term of (j, k) in A_
   };
   std::vector<SplineSlots> spline_slots_;
-  // Held by pointer: Eigen's solvers are not movable, and a Simulation is.
-  std::unique_ptr<Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>>> ldlt_ =
-      std::make_unique<Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>>>();
-  std::unique_ptr<Eigen::SparseLU<Eigen::SparseMatrix<double>>> lu_ =
-      std::make_unique<Eigen::SparseLU<Eigen::SparseMatrix<double>>>();
+  LinearSolver solver_;
   bool use_lu_ = false; // unsymmetric matrix (a spline with W != B in the matrix)
-  bool pattern_analyzed_ = false, factor_valid_ = false;
+  bool factor_valid_ = false;
   bool factor_plain_ = false; // the factor is of M + hC + h^2 K alone (reusable)
+  bool refactor_next_ = true; // CG needed too many iterations: factorise the next matrix
   double factor_dt_ = 0;
   Timing timing_;
 
   std::vector<std::shared_ptr<ForceField<D>>> fields_;
   std::vector<typename S::Mat> field_K_, field_C_; // per-vertex Jacobian blocks of the fields
   bool field_jacobians_ = false;                   // some field has blocks this step
-  Points x_good_, v_good_; // the state at the start of the current step (restored on failure)
-  // Energy guard: the state at the last passed check (what a failed run keeps) and the bound.
-  Points x_checked_, v_checked_;
-  double t_checked_ = 0;
-  long steps_checked_ = 0;
+  // The state at the start of the current step (restored on failure) and step buffers.
+  struct Checkpoint {
+    Points x, v;
+    typename Skeleton<D>::State q;
+    std::vector<Twist> bone_vel;
+    double t = 0;
+    long steps = 0;
+  };
+  void save(Checkpoint& c) const;
+  void restore(const Checkpoint& c);
+  Checkpoint good_;    // start of the current step
+  Checkpoint checked_; // the last state the energy guard passed
+  Points F_, G_, xt_, vt_, p_, pv_, q_;
+  Eigen::VectorXd b_, u_, du_, r_;
   double energy0_ = 0, capacity_max_ = 0, work_scale_ = 0;
 };
 

@@ -93,10 +93,15 @@ TEST_CASE("bench --quick stages: Figure 4 shape, ordered quartiles, share = spli
     all_met = all_met && c.at("meets_share_target") && c.at("meets_time_target");
   }
   CHECK(dimensions == std::set<int>{2, 3}); // the strip, and the paper's tet cylinder
-  // The lesson configuration re-factorises every step; the linear one factorises once.
+  // The lesson configuration's matrix changes every step: each step's solve either factorises
+  // or runs CG preconditioned by an earlier factor, and the first one factorises. The linear
+  // one factorises once and reuses it.
   const json& lesson = j.at("configurations")[0].at("results")[0];
   const json& linear = j.at("configurations")[1].at("results")[0];
-  CHECK(lesson.at("factorizations") == j.at("configurations")[0].at("steps"));
+  const long steps = j.at("configurations")[0].at("steps");
+  CHECK(long(lesson.at("solves")) == steps);
+  CHECK(long(lesson.at("factorizations")) >= 1);
+  CHECK(long(lesson.at("factorizations")) + long(lesson.at("cg_solves")) >= steps);
   CHECK(linear.at("factorizations") == 1);
   CHECK(j.at("meets_targets") == all_met);
   for (const std::string f : {"stages/figure4.png", "stages/spline_share.png"}) {
@@ -181,7 +186,9 @@ SimulationSpec<2> bar_spec(ElasticModel model, bool implicit_splines) {
 TEST_CASE("factor reuse of a linear material equals re-factorising every step") {
   const auto mesh = test::bar<2>(1, 0.1, 0.1, 30, 3);
   const auto spec = bar_spec(ElasticModel::Linear, false);
-  Simulation<2> reuse(mesh, spec), refactor(mesh, spec);
+  auto always = spec;
+  always.refactor = SimulationSpec<2>::Refactor::Always;
+  Simulation<2> reuse(mesh, spec), refactor(mesh, always);
   refactor.add_force_field(std::make_shared<ZeroJacobianField>());
   const int steps = 50;
   for (int i = 0; i < steps; ++i) reuse.step(), refactor.step();

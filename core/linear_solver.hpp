@@ -1,0 +1,72 @@
+// Linear solves of the implicit and static steps: a sparse factorisation, and conjugate gradients
+// preconditioned by the last factorisation, so that a matrix that changes a little from step to
+// step (co-rotational and Neo-Hookean bodies) need not be factorised every step.
+//
+// Symmetric positive definite matrices (lower triangle stored) are factorised by CHOLMOD's
+// supernodal Cholesky (SuiteSparse, with the BLAS the machine provides; measured against Eigen's
+// simplicial LDL^T in `actspline bench --only perf3d`, which stays available as `eigen-ldlt`).
+// Unsymmetric matrices (the exact spline Jacobian W^T H B with W != B) go to Eigen's sparse LU.
+// The symbolic analysis (fill-reducing ordering, elimination tree) is done once per pattern.
+#pragma once
+
+#include <Eigen/SparseCore>
+
+#include <memory>
+#include <string>
+
+namespace actspline {
+
+class LinearSolver {
+public:
+  enum class Kind {
+    Cholmod,   ///< supernodal Cholesky (CHOLMOD), symmetric positive definite, lower triangle
+    EigenLDLT, ///< Eigen's simplicial LDL^T, symmetric, lower triangle
+    LU,        ///< Eigen's sparse LU, any square matrix, full storage
+  };
+  explicit LinearSolver(Kind kind = Kind::Cholmod);
+  ~LinearSolver();
+  LinearSolver(LinearSolver&&) noexcept;
+  LinearSolver& operator=(LinearSolver&&) noexcept;
+
+  Kind kind() const { return kind_; }
+  /// Factorises A (analysing its pattern on the first call). False if A is not positive definite
+  /// (Cholesky) or singular (LU).
+  bool factorize(const Eigen::SparseMatrix<double>& A);
+  bool has_factor() const { return factored_; }
+  /// x = A_f^-1 b with the last factor A_f.
+  void solve(const Eigen::VectorXd& b, Eigen::VectorXd& x);
+
+  struct CgResult {
+    int iterations = 0;
+    bool converged = false;
+    double residual = 0; ///< final |b - A x| / |b|
+  };
+  /// Conjugate gradients on A x = b (A symmetric, lower triangle stored) preconditioned by the
+  /// last factor; x is the initial guess and the result. Stops when |b - A x| <= rtol |b| or
+  /// after max_iterations.
+  CgResult pcg(const Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& b, Eigen::VectorXd& x,
+               double rtol, int max_iterations);
+
+  /// y = A x for A symmetric with its lower triangle stored.
+  static void symmetric_product(const Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& x,
+                                Eigen::VectorXd& y);
+
+  /// Threads the BLAS may use in CHOLMOD's supernodal kernels (OpenBLAS; 0: leave as is).
+  static void set_blas_threads(int n);
+
+private:
+  struct Impl;
+  Kind kind_;
+  std::unique_ptr<Impl> impl_;
+  bool factored_ = false;
+  Eigen::VectorXd r_, z_, p_, q_; // CG work vectors
+};
+
+/// The solver's name as scenes spell it.
+constexpr const char* name(LinearSolver::Kind k) {
+  return k == LinearSolver::Kind::Cholmod     ? "cholmod"
+         : k == LinearSolver::Kind::EigenLDLT ? "eigen-ldlt"
+                                              : "lu";
+}
+
+} // namespace actspline
