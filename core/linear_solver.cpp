@@ -56,7 +56,12 @@ struct LinearSolver::Impl {
   }
 };
 
-LinearSolver::LinearSolver(Kind kind) : kind_(kind), impl_(std::make_unique<Impl>()) {}
+LinearSolver::LinearSolver(Kind kind) : kind_(kind), impl_(std::make_unique<Impl>()) {
+  // One BLAS thread unless asked otherwise (set_blas_threads): OpenBLAS's own pool otherwise
+  // spins on every core for the small dense blocks of a supernodal factor.
+  static const bool once = (set_blas_threads(1), true);
+  (void)once;
+}
 LinearSolver::~LinearSolver() = default;
 LinearSolver::LinearSolver(LinearSolver&&) noexcept = default;
 LinearSolver& LinearSolver::operator=(LinearSolver&&) noexcept = default;

@@ -665,10 +665,17 @@ template <int D> void Simulation<D>::step_implicit() {
       rn = residual(u0, r_, false);
       search(u0, Eigen::VectorXd(u_ - u0));
     }
-    for (int it = 1; it < spec_.newton_iterations; ++it) {
+    last_solve_ = {false, 1, 0};
+    for (int it = 1;; ++it) {
       const bool update = !plain;
-      if (!have_r || update) rn = residual(u_, r_, update);
-      if (rn <= spec_.newton_tolerance * ref) break;
+      if (!have_r || update) rn = residual(u_, r_, update && it < spec_.newton_iterations);
+      last_solve_.iterations = it;
+      last_solve_.residual = rn / ref;
+      if (rn <= spec_.newton_tolerance * ref) {
+        last_solve_.converged = true;
+        break;
+      }
+      if (it >= spec_.newton_iterations) break;
       du_.setZero(u_.size());
       solve(Eigen::VectorXd(-r_), du_, update);
       if (update) factor_plain_ = false;
@@ -678,6 +685,8 @@ template <int D> void Simulation<D>::step_implicit() {
         search(Eigen::VectorXd(u_), du_);
       else
         u_ += du_;
+      enforce_limits(u_, h, update); // the stops hold for every iterate
+      have_r = have_r && !skeleton_;
     }
   }
   unknowns_->prolong(u_, x_, v_);
@@ -704,16 +713,22 @@ template <int D> void Simulation<D>::step_static() {
     if (matrix) assemble_rest(x, mu, 1.0, 0.0, true, 1.0, 0.0);
     return r.norm();
   };
-  double rn = residual(x_, b_, false);
-  for (int it = 0; it < spec_.static_iterations; ++it) {
+  double rn = residual(x_, b_, false), ref = 0;
+  last_solve_ = {false, 0, 0};
+  for (int it = 0;; ++it) {
     // Converged when the residual is small against the applied forces (their W^T f is current).
     Points applied = loads_ + activation_forces();
     if (spec_.gravity.squaredNorm() > 0) applied += gravity_force_;
-    double ref = applied.norm() + 1e-12 * mesh_->mean_edge_length() * spec_.material.youngs;
+    ref = applied.norm() + 1e-12 * mesh_->mean_edge_length() * spec_.material.youngs;
     if (skeleton_)
       for (int b = 0; b < skeleton_->n_bones(); ++b)
         ref += skeleton_->mass(b) * spec_.gravity.norm();
-    if (rn <= spec_.newton_tolerance * ref) break;
+    last_solve_.iterations = it;
+    if (rn <= spec_.newton_tolerance * ref) {
+      last_solve_.converged = true;
+      break;
+    }
+    if (it == spec_.static_iterations) break;
     residual(x_, b_, true);
     factorize();
     factor_plain_ = false;
@@ -736,6 +751,7 @@ template <int D> void Simulation<D>::step_static() {
     b_ = r_;
     rn = rt;
   }
+  last_solve_.residual = rn / ref;
   v_.setZero();
   if (skeleton_)
     for (auto& w : bone_vel_) w.lin.setZero(), w.ang.setZero();

@@ -140,6 +140,9 @@ public:
   const Mesh<D>& mesh() const { return *mesh_; }
   const SimulationSpec<D>& spec() const { return spec_; }
   const Elasticity<D>& elasticity() const { return elastic_; }
+  /// Lumped vertex masses [kg]: the elasticity's, less a bone's own elements (whose mass is in
+  /// the bone's rigid body, Skeleton::mass).
+  const Eigen::VectorXd& masses() const { return mass_; }
   const Points& x() const { return x_; }
   const Points& v() const { return v_; }
   double time() const { return t_; }
@@ -224,6 +227,15 @@ public:
     long limit_solves = 0;  ///< extra solves for active joint limits
   };
   const Timing& timing() const { return timing_; }
+  /// How the last Newton solve of a step ended (static solves, and implicit steps with more
+  /// than one Newton iteration): converged means the residual fell below newton_tolerance times
+  /// the forces' scale before the iteration cap.
+  struct SolveStatus {
+    bool converged = true;
+    int iterations = 0;
+    double residual = 0; ///< relative to the forces' scale
+  };
+  const SolveStatus& last_solve() const { return last_solve_; }
   /// (stage or work, reason) pairs for what this scene does not need.
   std::vector<std::pair<std::string, std::string>> skipped() const;
 
@@ -304,6 +316,7 @@ private:
   bool refactor_next_ = true; // CG needed too many iterations: factorise the next matrix
   double factor_dt_ = 0;
   Timing timing_;
+  SolveStatus last_solve_;
 
   std::vector<std::shared_ptr<ForceField<D>>> fields_;
   std::vector<typename S::Mat> field_K_, field_C_; // per-vertex Jacobian blocks of the fields
