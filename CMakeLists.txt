@@ -33,6 +33,8 @@ pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot) # charts: PLplot's Cai
 find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse REQUIRED)
 find_library(CHOLMOD_LIBRARY cholmod REQUIRED)
 find_library(SUITESPARSE_CONFIG_LIBRARY suitesparseconfig REQUIRED)
+# Element loops on all cores; it also sets the thread count of CHOLMOD's own OpenMP loops.
+find_package(OpenMP REQUIRED)
 
 # core: the dimension-templated method. Eigen (and CHOLMOD behind core/linear_solver.cpp) only:
 # no JSON, Cairo or Box2D.
@@ -40,7 +42,7 @@ file(GLOB ACTSPLINE_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/core/*.cp
 add_library(actspline_core STATIC ${ACTSPLINE_CORE_SOURCES})
 target_include_directories(actspline_core PUBLIC ${CMAKE_SOURCE_DIR})
 target_include_directories(actspline_core PRIVATE ${CHOLMOD_INCLUDE_DIR})
-target_link_libraries(actspline_core PUBLIC Eigen3::Eigen ${CHOLMOD_LIBRARY}
+target_link_libraries(actspline_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX ${CHOLMOD_LIBRARY}
                                             ${SUITESPARSE_CONFIG_LIBRARY} ${CMAKE_DL_LIBS})
 
 # src2d / src3d: mesh generators per dimension; src2d also couples bodies to a Box2D world.

@@ -50,7 +50,8 @@ typename Elasticity<D>::S::Mat Elasticity<D>::deformation_gradient(int e, const 
 }
 
 template <int D>
-typename Elasticity<D>::S::Mat Elasticity<D>::rotation(const typename S::Mat& F) const {
+typename Elasticity<D>::S::Mat Elasticity<D>::rotation(const typename S::Mat& F,
+                                                       const typename S::Mat* guess) const {
   // The rotation R in SO(D) that maximises tr(R^T F): the polar factor when det F > 0, and the
   // inversion-safe choice (reflection moved to the smallest singular value) when det F <= 0.
   if constexpr (D == 2) {
@@ -60,23 +61,26 @@ typename Elasticity<D>::S::Mat Elasticity<D>::rotation(const typename S::Mat& F)
     R << c, -s, s, c;
     return R;
   } else {
-    // Scaled Newton iteration X <- (g X + X^-T / g) / 2, g = |det X|^(-1/3) (Higham 1986): it
-    // converges quadratically to the polar factor of F for det F > 0. X^-T = cof(X) / det X.
-    const double det = F.determinant();
-    const double scale = F.squaredNorm();
+    // Newton's iteration for the polar factor, X <- (g X + X^-T / g) / 2 (Higham 1986): it
+    // converges quadratically for det F > 0; X^-T = cof(X) / det X. Started from F turned back
+    // by a guess (the element's rotation at the last pass), X is nearly symmetric and a few
+    // iterations suffice; the scale g = |det X|^(-1/3) speeds up the first steps from far away.
+    const typename S::Mat Y = guess ? typename S::Mat(guess->transpose() * F) : F;
+    const double det = Y.determinant();
+    const double scale = Y.squaredNorm();
     if (det > 1e-3 * scale * std::sqrt(scale) / 5.196152422706632) { // det / (|F|/sqrt 3)^3
-      typename S::Mat X = F;
+      typename S::Mat X = Y;
       for (int it = 0; it < 20; ++it) {
         typename S::Mat C;
         C.col(0) = X.col(1).cross(X.col(2));
         C.col(1) = X.col(2).cross(X.col(0));
         C.col(2) = X.col(0).cross(X.col(1));
         const double dx = X.col(0).dot(C.col(0));
-        const double g = std::cbrt(1.0 / dx);
+        const double g = std::abs(dx - 1) > 0.05 ? std::cbrt(1.0 / dx) : 1.0;
         const typename S::Mat Xn = 0.5 * (g * X + C / (g * dx));
         const double change = (Xn - X).squaredNorm();
         X = Xn;
-        if (change < 1e-18) return X; // the error is now about change^2
+        if (change < 1e-18) return guess ? typename S::Mat(*guess * X) : X; // error ~ change^2
       }
     }
     Eigen::JacobiSVD<typename S::Mat> svd(F, Eigen::ComputeFullU | Eigen::ComputeFullV);
@@ -139,7 +143,8 @@ template <int D> struct Elasticity<D>::Local {
 };
 
 template <int D>
-void Elasticity<D>::evaluate(int e, const Points& X, bool hessian, Local& L) const {
+void Elasticity<D>::evaluate(int e, const Points& X, bool hessian, Local& L,
+                             const typename S::Mat* guess) const {
   L.F = deformation_gradient(e, X);
   if (model_ == ElasticModel::NeoHookean) {
     const double J = L.F.determinant();
@@ -160,7 +165,7 @@ void Elasticity<D>::evaluate(int e, const Points& X, bool hessian, Local& L) con
     }
     return;
   }
-  L.R = model_ == ElasticModel::Corotational ? rotation(L.F) : S::Mat::Identity();
+  L.R = model_ == ElasticModel::Corotational ? rotation(L.F, guess) : S::Mat::Identity();
   const typename S::Mat RtF = L.R.transpose() * L.F;
   const typename S::Mat eps = 0.5 * (RtF + RtF.transpose()) - S::Mat::Identity();
   const double tr = eps.trace();
@@ -228,8 +233,10 @@ void Elasticity<D>::pass(const Points& X, const std::vector<int>& elements, cons
   Eigen::Matrix<double, D, D + 1> f;
   for (int k = 0; k < int(elements.size()); ++k) {
     const int e = elements[k];
-    evaluate(e, X, hessian, L);
+    evaluate(e, X, hessian, L, out.warm ? &out.rotations[k] : nullptr);
     if (out.energy) *out.energy += w_[e] * L.psi;
+    if (out.rotations)
+      out.rotations[k] = model_ == ElasticModel::NeoHookean ? S::Mat::Identity() : L.R;
     if (out.forces) {
       f.noalias() = -w_[e] * L.P * G_[e];
       if (kv) {

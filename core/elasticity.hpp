@@ -78,8 +78,12 @@ public:
     /// with its index in the element list.
     std::function<void(int, const typename S::Blocks&)> stiffness;
     double* energy = nullptr; ///< += E(X) of the listed elements [J]
+    /// Per listed element its rotation (co-rotational; identity for the others), D x D each.
+    typename S::Mat* rotations = nullptr;
+    /// The rotations already hold each element's rotation at a nearby state: start there.
+    bool warm = false;
   };
-  /// One pass over `elements` (all if empty is not wanted: give the list) at X.
+  /// One pass over the listed elements at X.
   void pass(const Points& X, const std::vector<int>& elements, const Pass& out) const;
   /// Signed deformed measure over rest measure (det F) of element e; <= 0 means inverted.
   double det_F(int e, const Points& X) const;
@@ -95,14 +99,16 @@ public:
   /// iterations of a 3 x 3 inverse, converged to round-off) and, for det F <= 1e-3 where that
   /// converges to a reflection or slowly, by the SVD with the reflection moved to the smallest
   /// singular value.
-  typename S::Mat rotation(const typename S::Mat& F) const;
+  /// `guess`, if given, is a rotation near the answer (the element's at the last pass).
+  typename S::Mat rotation(const typename S::Mat& F, const typename S::Mat* guess = nullptr) const;
 
   /// 0 .. #E - 1, for pass() over every element.
   const std::vector<int>& all_elements() const;
 
 private:
   struct Local;
-  void evaluate(int e, const Points& X, bool hessian, Local& L) const;
+  void evaluate(int e, const Points& X, bool hessian, Local& L,
+                const typename S::Mat* guess = nullptr) const;
   void stiffness_product(int e, const Local& L, const Points& V,
                          Eigen::Matrix<double, D, D + 1>& kv) const;
   void blocks(int e, const Local& L, typename S::Blocks& K) const;

@@ -18,7 +18,7 @@ struct LinearSolver::Impl {
   cholmod_dense *X = nullptr, *Y = nullptr, *E = nullptr;
   bool started = false;
   // Eigen's solvers.
-  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower> ldlt;
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Upper> ldlt;
   Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
   bool analysed = false;
 
@@ -33,7 +33,11 @@ struct LinearSolver::Impl {
   void start() {
     if (started) return;
     cholmod_start(&common);
-    common.supernodal = CHOLMOD_AUTO; // supernodal where the factor is dense enough to pay
+    // Supernodal where the factor is dense enough to pay: CHOLMOD's own switch is 40 flops per
+    // entry of L; on a 7000-tet body (80 per entry) the simplicial factorisation still measured
+    // 1.6x faster, at 56,000 tets the supernodal one 6x faster (bench perf3d).
+    common.supernodal = CHOLMOD_AUTO;
+    common.supernodal_switch = 150;
     common.print = 0;
     common.error_handler = nullptr;
     started = true;
@@ -46,7 +50,7 @@ struct LinearSolver::Impl {
     s.p = const_cast<int*>(A.outerIndexPtr());
     s.i = const_cast<int*>(A.innerIndexPtr());
     s.x = const_cast<double*>(A.valuePtr());
-    s.stype = -1; // lower triangle
+    s.stype = 1; // upper triangle
     s.itype = CHOLMOD_INT;
     s.xtype = CHOLMOD_REAL;
     s.dtype = CHOLMOD_DOUBLE;
@@ -56,12 +60,7 @@ struct LinearSolver::Impl {
   }
 };
 
-LinearSolver::LinearSolver(Kind kind) : kind_(kind), impl_(std::make_unique<Impl>()) {
-  // One BLAS thread unless asked otherwise (set_blas_threads): OpenBLAS's own pool otherwise
-  // spins on every core for the small dense blocks of a supernodal factor.
-  static const bool once = (set_blas_threads(1), true);
-  (void)once;
-}
+LinearSolver::LinearSolver(Kind kind) : kind_(kind), impl_(std::make_unique<Impl>()) {}
 LinearSolver::~LinearSolver() = default;
 LinearSolver::LinearSolver(LinearSolver&&) noexcept = default;
 LinearSolver& LinearSolver::operator=(LinearSolver&&) noexcept = default;
@@ -142,7 +141,14 @@ void LinearSolver::symmetric_product(const Eigen::SparseMatrix<double>& A, const
 
 LinearSolver::CgResult LinearSolver::pcg(const Eigen::SparseMatrix<double>& A,
                                          const Eigen::VectorXd& b, Eigen::VectorXd& x, double rtol,
-                                         int max_iterations) {
+                                         int max_iterations, const Warp* warp) {
+  auto precondition = [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) {
+    if (!warp) return solve(r, z);
+    w_ = r;
+    warp->apply(w_, true);
+    solve(w_, z);
+    warp->apply(z, false);
+  };
   CgResult res;
   const double bn = b.norm();
   if (!(bn > 0)) {
@@ -153,7 +159,7 @@ LinearSolver::CgResult LinearSolver::pcg(const Eigen::SparseMatrix<double>& A,
   symmetric_product(A, x, q_);
   r_ = b - q_;
   double rn = r_.norm();
-  solve(r_, z_);
+  precondition(r_, z_);
   p_ = z_;
   double rz = r_.dot(z_);
   while (rn > rtol * bn && res.iterations < max_iterations) {
@@ -166,7 +172,7 @@ LinearSolver::CgResult LinearSolver::pcg(const Eigen::SparseMatrix<double>& A,
     rn = r_.norm();
     ++res.iterations;
     if (rn <= rtol * bn) break;
-    solve(r_, z_);
+    precondition(r_, z_);
     const double rz1 = r_.dot(z_);
     p_ = z_ + (rz1 / rz) * p_;
     rz = rz1;
@@ -174,6 +180,23 @@ LinearSolver::CgResult LinearSolver::pcg(const Eigen::SparseMatrix<double>& A,
   res.residual = rn / bn;
   res.converged = rn <= rtol * bn;
   return res;
+}
+
+double LinearSolver::factor_cost_in_iterations(const Eigen::SparseMatrix<double>& A) const {
+  double flops = 0, lnz = 0;
+  if (kind_ == Kind::Cholmod) {
+    flops = impl_->common.fl, lnz = impl_->common.lnz;
+  } else if (kind_ == Kind::EigenLDLT) {
+    // Column j of L with c_j entries costs about c_j^2 multiply-adds.
+    const auto& L = impl_->ldlt.matrixL().nestedExpression();
+    for (int j = 0; j < L.outerSize(); ++j) {
+      const double cj = L.outerIndexPtr()[j + 1] - L.outerIndexPtr()[j];
+      flops += cj * cj, lnz += cj;
+    }
+  } else {
+    return 1e300; // LU: never replaced by CG
+  }
+  return flops / (4 * (lnz + double(A.nonZeros())) + 1);
 }
 
 void LinearSolver::set_blas_threads(int n) {

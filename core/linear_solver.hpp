@@ -2,7 +2,7 @@
 // preconditioned by the last factorisation, so that a matrix that changes a little from step to
 // step (co-rotational and Neo-Hookean bodies) need not be factorised every step.
 //
-// Symmetric positive definite matrices (lower triangle stored) are factorised by CHOLMOD's
+// Symmetric positive definite matrices (upper triangle stored) are factorised by CHOLMOD's
 // supernodal Cholesky (SuiteSparse, with the BLAS the machine provides; measured against Eigen's
 // simplicial LDL^T in `actspline bench --only perf3d`, which stays available as `eigen-ldlt`).
 // Unsymmetric matrices (the exact spline Jacobian W^T H B with W != B) go to Eigen's sparse LU.
@@ -19,8 +19,8 @@ namespace actspline {
 class LinearSolver {
 public:
   enum class Kind {
-    Cholmod,   ///< supernodal Cholesky (CHOLMOD), symmetric positive definite, lower triangle
-    EigenLDLT, ///< Eigen's simplicial LDL^T, symmetric, lower triangle
+    Cholmod,   ///< supernodal Cholesky (CHOLMOD), symmetric positive definite, upper triangle
+    EigenLDLT, ///< Eigen's simplicial LDL^T, symmetric, upper triangle
     LU,        ///< Eigen's sparse LU, any square matrix, full storage
   };
   explicit LinearSolver(Kind kind = Kind::Cholmod);
@@ -41,15 +41,26 @@ public:
     bool converged = false;
     double residual = 0; ///< final |b - A x| / |b|
   };
-  /// Conjugate gradients on A x = b (A symmetric, lower triangle stored) preconditioned by the
-  /// last factor; x is the initial guess and the result. Stops when |b - A x| <= rtol |b| or
-  /// after max_iterations.
+  /// A change of variables around the factor: the preconditioner is Q A_f^-1 Q^T with
+  /// Q = blocks of 3 x 3 (or 2 x 2) rotations; apply(v, transpose) replaces v by Q v or Q^T v.
+  /// Any invertible Q keeps the preconditioner symmetric positive definite.
+  struct Warp {
+    virtual ~Warp() = default;
+    virtual void apply(Eigen::VectorXd& v, bool transpose) const = 0;
+  };
+  /// Conjugate gradients on A x = b (A symmetric, one triangle stored) preconditioned by the
+  /// last factor (through `warp` when given); x is the initial guess and the result. Stops when
+  /// |b - A x| <= rtol |b| or after max_iterations.
   CgResult pcg(const Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& b, Eigen::VectorXd& x,
-               double rtol, int max_iterations);
+               double rtol, int max_iterations, const Warp* warp = nullptr);
 
-  /// y = A x for A symmetric with its lower triangle stored.
+  /// y = A x for A symmetric with one triangle stored (either).
   static void symmetric_product(const Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& x,
                                 Eigen::VectorXd& y);
+
+  /// The cost of the last factorisation in units of one CG iteration with it (two triangular
+  /// solves and a product with A): flops of the factorisation over 4 (nnz(L) + nnz(A)).
+  double factor_cost_in_iterations(const Eigen::SparseMatrix<double>& A) const;
 
   /// Threads the BLAS may use in CHOLMOD's supernodal kernels (OpenBLAS; 0: leave as is).
   static void set_blas_threads(int n);
@@ -59,7 +70,7 @@ private:
   Kind kind_;
   std::unique_ptr<Impl> impl_;
   bool factored_ = false;
-  Eigen::VectorXd r_, z_, p_, q_; // CG work vectors
+  Eigen::VectorXd r_, z_, p_, q_, w_; // CG work vectors
 };
 
 /// The solver's name as scenes spell it.

@@ -24,14 +24,14 @@ ReducedMatrix<D>::ReducedMatrix(const Unknowns<D>& u, const Mesh<D>& mesh,
                                 std::vector<int> elements, Storage storage,
                                 const std::vector<std::pair<int, int>>& pairs)
     : u_(&u), mesh_(&mesh), elements_(std::move(elements)), storage_(storage), pairs_(pairs) {
-  const bool lower = storage_ == Storage::Lower;
+  const bool upper = storage_ == Storage::Upper;
   const int n = u.size();
   nj_ = u.n_joint(), jo_ = u.joint_offset();
   const auto& T = mesh.elements();
   std::vector<Eigen::Triplet<double>> t;
   auto want = [&](int r, int c) {
-    if (lower)
-      t.emplace_back(std::max(r, c), std::min(r, c), 0.0);
+    if (upper)
+      t.emplace_back(std::min(r, c), std::max(r, c), 0.0);
     else
       t.emplace_back(r, c, 0.0), t.emplace_back(c, r, 0.0);
   };
@@ -49,14 +49,14 @@ ReducedMatrix<D>::ReducedMatrix(const Unknowns<D>& u, const Mesh<D>& mesh,
     element_dofs(e, dofs);
     for (int r : dofs)
       for (int c : dofs)
-        if (!lower || r >= c) want(r, c);
+        if (!upper || r <= c) want(r, c);
   }
   for (auto [j, k] : pairs_) {
     vertex_dofs(u, j, dj);
     vertex_dofs(u, k, dk);
     for (int r : dj)
       for (int c : dk)
-        if (lower)
+        if (upper)
           want(r, c);
         else
           t.emplace_back(r, c, 0.0);
@@ -64,7 +64,7 @@ ReducedMatrix<D>::ReducedMatrix(const Unknowns<D>& u, const Mesh<D>& mesh,
   for (int r = 0; r < n; ++r) t.emplace_back(r, r, 0.0);
   for (int r = jo_; r < n; ++r)
     for (int c = jo_; c < n; ++c)
-      if (!lower || r >= c) want(r, c);
+      if (!upper || r <= c) want(r, c);
   A_.resize(n, n);
   A_.setFromTriplets(t.begin(), t.end());
   A_.makeCompressed();
@@ -85,11 +85,11 @@ ReducedMatrix<D>::ReducedMatrix(const Unknowns<D>& u, const Mesh<D>& mesh,
       mixed_dofs_.insert(mixed_dofs_.end(), dofs.begin(), dofs.end());
       mixed_off_.push_back(int(mixed_dofs_.size()));
       for (int r : dofs)
-        for (int c : dofs) mixed_slot_.push_back(!lower || r >= c ? slot(r, c) : -1);
+        for (int c : dofs) mixed_slot_.push_back(!upper || r <= c ? slot(r, c) : -1);
       mixed_slot_off_.push_back(int(mixed_slot_.size()));
       // Keep the fast tables aligned: this element's entries there are unused.
       slot_.insert(slot_.end(), size_t(NB) * D * D, -1);
-      if (!lower) slot_t_.insert(slot_t_.end(), size_t(NB) * D * D, -1);
+      if (!upper) slot_t_.insert(slot_t_.end(), size_t(NB) * D * D, -1);
       continue;
     }
     for (int a = 0; a <= D; ++a)
@@ -100,11 +100,11 @@ ReducedMatrix<D>::ReducedMatrix(const Unknowns<D>& u, const Mesh<D>& mesh,
             const int r = oa < 0 ? -1 : oa + p, c = ob < 0 ? -1 : ob + q;
             if (r < 0 || c < 0) {
               slot_.push_back(-1);
-              if (!lower) slot_t_.push_back(-1);
+              if (!upper) slot_t_.push_back(-1);
               continue;
             }
-            if (lower) {
-              slot_.push_back(a == b && p < q ? -1 : slot(std::max(r, c), std::min(r, c)));
+            if (upper) {
+              slot_.push_back(a == b && p > q ? -1 : slot(std::min(r, c), std::max(r, c)));
             } else {
               slot_.push_back(slot(r, c));
               slot_t_.push_back(a == b ? -1 : slot(c, r));
@@ -118,7 +118,7 @@ ReducedMatrix<D>::ReducedMatrix(const Unknowns<D>& u, const Mesh<D>& mesh,
     vertex_dofs(u, k, dk);
     for (int r : dj)
       for (int c : dk)
-        pair_slot_.push_back(lower ? slot(std::max(r, c), std::min(r, c)) : slot(r, c));
+        pair_slot_.push_back(upper ? slot(std::min(r, c), std::max(r, c)) : slot(r, c));
     pair_slot_off_.push_back(int(pair_slot_.size()));
   }
   // Free vertices' diagonal blocks.
@@ -128,12 +128,14 @@ ReducedMatrix<D>::ReducedMatrix(const Unknowns<D>& u, const Mesh<D>& mesh,
     if (o < 0) continue;
     for (int q = 0; q < D; ++q)
       for (int p = 0; p < D; ++p)
-        if (!lower || p >= q) vslot_[(size_t(j) * D + q) * D + p] = slot(o + p, o + q);
+        if (!upper || p <= q) vslot_[(size_t(j) * D + q) * D + p] = slot(o + p, o + q);
   }
+  Se_.setZero(D * (D + 1) + nj_, D * (D + 1) + nj_);
+  for (auto& G : Gv_) G.setZero(D, nj_);
   jslot_.assign(size_t(nj_) * nj_, -1);
   for (int c = 0; c < nj_; ++c)
     for (int r = 0; r < nj_; ++r)
-      if (!lower || r >= c) jslot_[size_t(c) * nj_ + r] = slot(jo_ + r, jo_ + c);
+      if (!upper || r <= c) jslot_[size_t(c) * nj_ + r] = slot(jo_ + r, jo_ + c);
   joint_acc_.setZero(nj_, nj_);
 }
 
@@ -179,52 +181,62 @@ void ReducedMatrix<D>::add_element(int k, const Blocks& K, double scale, const P
     }
     return;
   }
-  // Reduce: S = P_e^T K_e P_e over the element's reduced unknowns.
+  // Reduce: S = P_e^T K_e P_e over the element's reduced unknowns (its free vertices' own,
+  // sorted, then every joint rate), block by block: a free vertex's rows of P are the identity
+  // (D columns from pos[a]), a bone vertex's the joint twists G_a (the last nj columns).
   const int e = elements_[k];
   const auto& T = mesh_->elements();
   const int* dofs = &mixed_dofs_[mixed_off_[mixed]];
   const int m = mixed_off_[mixed + 1] - mixed_off_[mixed];
-  constexpr int n = D * (D + 1);
-  Pe_.setZero(n, m);
+  const int J0 = m - nj_;
+  int kind[D + 1], pos[D + 1]; // 0 fixed, 1 free, 2 bone
   for (int a = 0; a <= D; ++a) {
     const int j = T(a, e);
     if (u_->offset(j) >= 0) {
-      const int o = u_->offset(j);
-      for (int p = 0; p < D; ++p) {
-        const int col = int(std::lower_bound(dofs, dofs + m, o + p) - dofs);
-        Pe_(a * D + p, col) = 1;
-      }
+      kind[a] = 1;
+      pos[a] = int(std::lower_bound(dofs, dofs + m, u_->offset(j)) - dofs);
     } else if (u_->bone(j) >= 0) {
-      u_->bone_rows(u_->bone(j), x.col(j), G_);
-      // The joint rates are the last nj_ of the element's unknowns.
-      Pe_.block(a * D, m - nj_, D, nj_) = G_;
+      kind[a] = 2;
+      u_->bone_rows(u_->bone(j), x.col(j), Gv_[a]);
+    } else {
+      kind[a] = 0;
     }
   }
-  Ke_.resize(n, n);
-  for (int a = 0; a <= D; ++a)
-    for (int b = 0; b <= a; ++b) {
-      Ke_.block(a * D, b * D, D, D) = K[block(a, b)];
-      if (a != b) Ke_.block(b * D, a * D, D, D) = K[block(a, b)].transpose();
+  auto S = Se_.topLeftCorner(m, m);
+  S.setZero();
+  for (int a = 0; a <= D; ++a) {
+    if (!kind[a]) continue;
+    for (int b = 0; b <= D; ++b) {
+      if (!kind[b]) continue;
+      const Mat Kab = a >= b ? K[block(a, b)] : Mat(K[block(b, a)].transpose());
+      if (kind[a] == 1 && kind[b] == 1)
+        S.template block<D, D>(pos[a], pos[b]) += Kab;
+      else if (kind[a] == 1)
+        S.block(pos[a], J0, D, nj_).noalias() += Kab * Gv_[b];
+      else if (kind[b] == 1)
+        S.block(J0, pos[b], nj_, D).noalias() += Gv_[a].transpose() * Kab;
+      else
+        S.block(J0, J0, nj_, nj_).noalias() += Gv_[a].transpose() * (Kab * Gv_[b]);
     }
-  Se_.noalias() = Pe_.transpose() * Ke_ * Pe_;
+  }
   const int* s = &mixed_slot_[mixed_slot_off_[mixed]];
   for (int r = 0; r < m; ++r)
     for (int c = 0; c < m; ++c)
-      if (s[r * m + c] >= 0) v[s[r * m + c]] += scale * Se_(r, c);
+      if (s[r * m + c] >= 0) v[s[r * m + c]] += scale * S(r, c);
 }
 
 template <int D> void ReducedMatrix<D>::add_pair(int k, const Mat& M, const Points& x) {
   const auto [j, l] = pairs_[k];
   double* v = A_.valuePtr();
   const int* s = &pair_slot_[pair_slot_off_[k]];
-  const bool lower = storage_ == Storage::Lower;
+  const bool upper = storage_ == Storage::Upper;
   if (u_->offset(j) >= 0 && u_->offset(l) >= 0) {
     // Both free: entry (r, c) = (o_j + p, o_l + q). In Lower storage the contribution and its
     // transpose meet in one slot, twice on the diagonal.
     const int oj = u_->offset(j), ol = u_->offset(l);
     for (int p = 0; p < D; ++p)
       for (int q = 0; q < D; ++q) {
-        const double f = lower ? (oj + p == ol + q ? 2.0 : 1.0) : 2.0;
+        const double f = upper ? (oj + p == ol + q ? 2.0 : 1.0) : 2.0;
         v[s[p * D + q]] += f * M(p, q);
       }
     return;
@@ -239,7 +251,7 @@ template <int D> void ReducedMatrix<D>::add_pair(int k, const Mat& M, const Poin
   vertex_dofs(*u_, l, dl);
   for (int r = 0; r < int(dj.size()); ++r)
     for (int c = 0; c < int(dl.size()); ++c) {
-      const double f = lower ? (dj[r] == dl[c] ? 2.0 : 1.0) : 2.0;
+      const double f = upper ? (dj[r] == dl[c] ? 2.0 : 1.0) : 2.0;
       v[s[r * dl.size() + c]] += f * S(r, c);
     }
 }

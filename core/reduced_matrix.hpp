@@ -3,8 +3,8 @@
 // contribution are computed once, so that each re-assembly only adds numbers (no allocation, no
 // search).
 //
-// Storage. Symmetric matrices (every solve but one) keep only the lower triangle, which the
-// Cholesky factorisation reads and a symmetric product uses; the exact spline Jacobian W^T H B
+// Storage. Symmetric matrices (every solve but one) keep only the upper triangle (what CHOLMOD
+// factorises without transposing it first), which a symmetric product also uses; the exact spline Jacobian W^T H B
 // with W != B is unsymmetric and keeps both (solved by LU).
 //
 // Contributions come as element matrices (packed lower D x D blocks, (a, b) with a >= b), vertex
@@ -30,7 +30,7 @@ public:
   static constexpr int NB = Simplex<D>::n_blocks;
   using Blocks = typename Simplex<D>::Blocks;
   static constexpr int block(int a, int b) { return Simplex<D>::block(a, b); }
-  enum class Storage { Lower, Full };
+  enum class Storage { Upper, Full };
 
   /// `elements`: the elements that contribute (others are skipped: all fixed, or rigid in a
   /// bone). `pairs`: the vertex pairs (j, k) of the pair terms, in the order add_pair() numbers
@@ -41,7 +41,7 @@ public:
   void set_zero();
   /// A_r += scale P_e^T K_e P_e for the k-th listed element (x: current positions, for bones).
   void add_element(int k, const Blocks& K, double scale, const Points& x);
-  /// Pair term k (vertices j, k of the constructor's pairs): Lower storage adds M to block (j, k)
+  /// Pair term k (vertices j, k of the constructor's pairs): Upper storage adds M to block (j, k)
   /// and M^T to block (k, j) (a symmetric contribution); Full storage adds 2 M to block (j, k).
   void add_pair(int k, const Mat& M, const Points& x);
   /// Vertex block: A_r += P_j^T M P_j (M symmetric).
@@ -55,7 +55,7 @@ public:
   Storage storage() const { return storage_; }
   const std::vector<int>& elements() const { return elements_; }
   int size() const { return int(A_.rows()); }
-  /// Value index of (r, c) (for Lower, r >= c); the entry must be in the pattern.
+  /// Value index of (r, c) (for Upper, r <= c); the entry must be in the pattern.
   int slot(int r, int c) const;
 
 private:
@@ -68,7 +68,7 @@ private:
   Eigen::SparseMatrix<double> A_;
   int nj_ = 0, jo_ = 0;
   // Elements without movable bone vertices: per element NB * D * D slots (-1: a fixed dof, or
-  // the mirrored half of a diagonal block in Lower storage); Full storage has the transposed
+  // the mirrored half of a diagonal block in Upper storage); Full storage has the transposed
   // slots in slot_t_.
   std::vector<int> slot_, slot_t_;
   // Elements with movable bone vertices: their free unknowns then all joint rates.
@@ -80,14 +80,15 @@ private:
   // Pair terms.
   std::vector<std::pair<int, int>> pairs_;
   std::vector<int> pair_slot_off_, pair_slot_;
-  // Free vertices' diagonal blocks (D x D, column-major; -1 for the mirrored half in Lower).
+  // Free vertices' diagonal blocks (D x D, column-major; -1 for the mirrored half in Upper).
   std::vector<int> vslot_;
   // Joint-joint block (n_joint x n_joint, column-major) and what bone vertices add to it.
   std::vector<int> jslot_;
   Eigen::MatrixXd joint_acc_;
-  // Scratch for reductions.
+  // Scratch for reductions (sized once: no allocation while assembling).
   mutable Eigen::Matrix<double, D, Eigen::Dynamic> G_;
-  Eigen::MatrixXd Pe_, Ke_, Se_;
+  std::array<Eigen::Matrix<double, D, Eigen::Dynamic>, D + 1> Gv_;
+  Eigen::MatrixXd Se_;
 };
 
 extern template class ReducedMatrix<2>;

@@ -44,6 +44,12 @@ struct ElementError : Error {
   int element;
 };
 
+/// An error about one bone of a skeleton (no elements, a vertex in two bones, ...).
+struct BoneError : Error {
+  BoneError(int bone, const std::string& what) : Error(what), bone(bone) {}
+  int bone;
+};
+
 /// An error about one spline of a scene (outside the mesh, bad activation, ...).
 struct SplineError : Error {
   SplineError(int spline, const std::string& what) : Error(what), spline(spline) {}

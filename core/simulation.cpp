@@ -2,6 +2,8 @@
 
 #include <Eigen/Geometry>
 
+#include <omp.h>
+
 #include <chrono>
 #include <cmath>
 #include <sstream>
@@ -37,6 +39,13 @@ private:
   int prev_;
 };
 
+// OpenMP (our element loops, and CHOLMOD's) and the BLAS with the same number of threads;
+// idle OpenMP threads otherwise spin on every core between parallel regions.
+void set_threads(int n) {
+  omp_set_num_threads(n);
+  LinearSolver::set_blas_threads(n);
+}
+
 thread_local int g_stage = -1;
 thread_local Clock::time_point g_since;
 
@@ -49,6 +58,8 @@ Simulation<D>::Simulation(std::shared_ptr<const Mesh<D>> mesh, SimulationSpec<D>
     : mesh_(std::move(mesh)), spec_(std::move(spec)), elastic_(*mesh_, spec_.material) {
   const int nv = mesh_->n_vertices();
   if (!(spec_.dt > 0)) throw Error("dt must be > 0");
+  if (spec_.threads < 1) throw Error("threads must be >= 1");
+  set_threads(spec_.threads);
   x_ = mesh_->rest();
   v_.setZero(D, nv);
   pinned_vertex_.assign(nv, 0);
@@ -161,6 +172,19 @@ Simulation<D>::Simulation(std::shared_ptr<const Mesh<D>> mesh, SimulationSpec<D>
       work_scale_ += skeleton_->mass(b) * spec_.gravity.norm() * size;
   energy0_ = spline_energy();
   u_.setZero(unknowns_->size());
+  use_warp_ = spec_.material.model == ElasticModel::Corotational;
+  if (use_warp_) {
+    elem_rot_.assign(active_.size(), S::Mat::Identity());
+    vert_rot_.assign(nv, S::Mat::Identity());
+    vert_rot_f_ = warp_q_ = vert_rot_;
+    vert_weight_.setZero(nv);
+    const auto& T = mesh_->elements();
+    for (int e : active_)
+      for (int k = 0; k <= D; ++k) vert_weight_[T(k, e)] += elastic_.weight(e);
+    if (skeleton_)
+      bone_rot_f_ = bone_q_ =
+          std::vector<typename S::Mat>(skeleton_->n_bones(), S::Mat::Identity());
+  }
   save(checked_);
 }
 
@@ -282,13 +306,18 @@ void Simulation<D>::total_force(const Points& x, const Points& v, double t, Poin
   typename Elasticity<D>::Pass pass;
   pass.forces = &F;
   if (rayleigh && m.rayleigh_stiffness > 0) pass.V = &v, pass.kv_scale = m.rayleigh_stiffness;
-  if (k_scale != 0)
+  if (k_scale != 0) {
     // The reduction of a bone element uses the joint twists at the start of the step, with the
     // positions x_ they belong to.
     pass.stiffness = [&](int k, const typename S::Blocks& K) {
       A_->add_element(k, K, k_scale, x_);
     };
+    if (use_warp_) pass.rotations = elem_rot_.data(), pass.warm = rotations_warm_;
+    rotations_warm_ = use_warp_;
+  }
+  const auto t0 = Clock::now();
   elastic_.pass(x, active_, pass);
+  timing_.elements_s += std::chrono::duration<double>(Clock::now() - t0).count();
   if (rayleigh && m.rayleigh_mass > 0) F -= m.rayleigh_mass * v * mass_.asDiagonal();
 }
 
@@ -330,7 +359,7 @@ template <int D> void Simulation<D>::build_matrix() {
   }
   A_ = std::make_unique<ReducedMatrix<D>>(
       *unknowns_, *mesh_, active_,
-      use_lu_ ? ReducedMatrix<D>::Storage::Full : ReducedMatrix<D>::Storage::Lower, pairs);
+      use_lu_ ? ReducedMatrix<D>::Storage::Full : ReducedMatrix<D>::Storage::Upper, pairs);
 }
 
 template <int D>
@@ -364,6 +393,7 @@ template <int D>
 void Simulation<D>::assemble_rest(const Points& x, double mass_scale, double spline_k,
                                   double spline_c, bool with_splines, double field_k,
                                   double field_c) {
+  const auto t0 = Clock::now();
   // Reductions through bones use the joint twists of the start of the step, with the positions
   // x_ they belong to; x gives the springs' geometry.
   const int nv = int(x.cols());
@@ -400,6 +430,7 @@ void Simulation<D>::assemble_rest(const Points& x, double mass_scale, double spl
       if (field_k != 0 || field_c != 0)
         A_->add_vertex(j, field_k * field_K_[j] + field_c * field_C_[j], x_);
   A_->finish();
+  timing_.assembly_s += std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
 template <int D>
@@ -409,7 +440,9 @@ void Simulation<D>::add_field_damping_product(const Points& v, double scale, Poi
 }
 
 template <int D> bool Simulation<D>::factorize() {
+  const auto t0 = Clock::now();
   const bool ok = solver_.factorize(A_->matrix());
+  timing_.factor_s += std::chrono::duration<double>(Clock::now() - t0).count();
   ++timing_.factorizations;
   if (!ok) {
     std::ostringstream os;
@@ -417,25 +450,103 @@ template <int D> bool Simulation<D>::factorize() {
     throw NumericalError(os.str());
   }
   factor_valid_ = true;
+  factor_current_ = true;
   refactor_next_ = false;
+  cycle_cost_ = factor_cost_ = solver_.factor_cost_in_iterations(A_->matrix());
+  cycle_steps_ = 0;
+  if (use_warp_) {
+    // The rotations the factor was made at: CG later undoes what turned since.
+    vert_rot_f_ = vert_rot_;
+    if (skeleton_)
+      for (int b = 0; b < skeleton_->n_bones(); ++b) bone_rot_f_[b] = skeleton_->R(b);
+  }
   return ok;
+}
+
+template <int D> void Simulation<D>::update_warp() {
+  // Each free vertex turns with the volume-weighted mean rotation of its elements (from the
+  // element pass just made); Q = R_now R_factor^T is what turned since the factorisation.
+  const auto& T = mesh_->elements();
+  for (auto& R : vert_rot_) R.setZero();
+  for (size_t k = 0; k < active_.size(); ++k) {
+    const int e = active_[k];
+    for (int a = 0; a <= D; ++a) vert_rot_[T(a, e)] += elastic_.weight(e) * elem_rot_[k];
+  }
+  for (int j = 0; j < int(vert_rot_.size()); ++j) {
+    if (vert_weight_[j] > 0)
+      vert_rot_[j] = elastic_.rotation(vert_rot_[j]); // the mean's polar factor
+    else
+      vert_rot_[j].setIdentity();
+    warp_q_[j] = vert_rot_[j] * vert_rot_f_[j].transpose();
+  }
+  if (skeleton_)
+    for (int b = 0; b < skeleton_->n_bones(); ++b)
+      bone_q_[b] = skeleton_->R(b) * bone_rot_f_[b].transpose();
+}
+
+template <int D> void Simulation<D>::Warp::apply(Eigen::VectorXd& v, bool transpose) const {
+  const auto& u = *sim->unknowns_;
+  for (int j = 0; j < int(sim->warp_q_.size()); ++j)
+    if (const int o = u.offset(j); o >= 0) {
+      const Vec y = v.template segment<D>(o);
+      v.template segment<D>(o) =
+          transpose ? Vec(sim->warp_q_[j].transpose() * y) : Vec(sim->warp_q_[j] * y);
+    }
+  if (!sim->skeleton_) return;
+  // Joint rates that are world-frame vectors (a ball's and a free joint's angular velocity, a
+  // free joint's velocity) turn with their bone; a hinge's rate is a number.
+  using Type = typename JointSpec<D>::Type;
+  const auto& sk = *sim->skeleton_;
+  const int jo = u.joint_offset();
+  for (int b = 0; b < sk.n_bones(); ++b) {
+    const auto type = sk.spec(b).joint.type;
+    const auto& chain = sk.chain(b);
+    if (chain.empty() || type == Type::Fixed || type == Type::Hinge) continue;
+    const typename S::Mat& Q = sim->bone_q_[b];
+    auto turn = [&](int first) {
+      const Vec y = v.template segment<D>(first);
+      v.template segment<D>(first) = transpose ? Vec(Q.transpose() * y) : Vec(Q * y);
+    };
+    const int own = type == Type::Ball ? Skeleton<D>::A : D + Skeleton<D>::A;
+    const int first = chain[chain.size() - size_t(own)];
+    if (type == Type::Free) turn(jo + first);
+    if constexpr (D == 3) turn(jo + first + (type == Type::Free ? D : 0));
+  }
 }
 
 template <int D>
 void Simulation<D>::solve(const Eigen::VectorXd& b, Eigen::VectorXd& u, bool matrix_changed) {
   ++timing_.solves;
-  if (matrix_changed) {
+  const auto t0 = Clock::now();
+  struct Timer { // the solve's time, less a factorisation it makes
+    double& s;
+    const double f0;
+    const double& f;
+    Clock::time_point t;
+    ~Timer() { s += std::chrono::duration<double>(Clock::now() - t).count() - (f - f0); }
+  } timer{timing_.solve_s, timing_.factor_s, timing_.factor_s, t0};
+  if (matrix_changed && !factor_current_) {
     // A matrix that drifts a little from step to step: conjugate gradients preconditioned by the
     // last factor, unless they needed too many iterations last time.
     const bool cg = spec_.refactor == SimulationSpec<D>::Refactor::Adaptive && factor_valid_ &&
                     !refactor_next_ && !use_lu_ && spec_.integrator == Integrator::ImplicitEuler;
     if (cg) {
       if (u.size() != b.size()) u.setZero(b.size());
-      const auto res = solver_.pcg(A_->matrix(), b, u, spec_.cg_tolerance, spec_.cg_max_iterations);
+      warp_.sim = this; // (a Simulation is movable: set where it is used)
+      const auto res = solver_.pcg(A_->matrix(), b, u, spec_.cg_tolerance,
+                                   spec_.cg_max_iterations, use_warp_ ? &warp_ : nullptr);
       ++timing_.cg_solves;
       timing_.cg_iterations += res.iterations;
       if (res.converged) {
-        if (res.iterations > spec_.cg_refactor) refactor_next_ = true;
+        // Refactorise when this solve's CG cost more than the average per solve since the
+        // last factorisation, the factorisation included (when a lagged factor gets worse by
+        // the step, that is the cheapest time to renew it), or more than cg_refactor
+        // iterations.
+        cycle_cost_ += res.iterations;
+        ++cycle_steps_;
+        if (res.iterations > spec_.cg_refactor ||
+            (cycle_steps_ > 1 && res.iterations > cycle_cost_ / cycle_steps_))
+          refactor_next_ = true;
         return;
       }
       ++timing_.cg_failures;
@@ -501,6 +612,7 @@ void Simulation<D>::enforce_limits(Eigen::VectorXd& u, double h, bool matrix_cha
   const auto limits = skeleton_->limits(0.5);
   if (limits.empty()) return;
   const int jo = unknowns_->joint_offset(), n = int(u.size());
+  limit_guess_.resize(size_t(2 * skeleton_->n_bones()));
   std::vector<Eigen::VectorXd> AinvG(limits.size());
   std::vector<char> active(limits.size(), 0);
   auto predicted = [&](size_t l, const Eigen::VectorXd& w) {
@@ -519,8 +631,14 @@ void Simulation<D>::enforce_limits(Eigen::VectorXd& u, double h, bool matrix_cha
       if (AinvG[l].size() == 0) {
         Eigen::VectorXd g = Eigen::VectorXd::Zero(n);
         g.tail(n - jo) = limits[l].grad;
-        AinvG[l].setZero(n);
+        // CG starts from this limit's answer of the last step (the matrix changed little).
+        auto& guess = limit_guess_[size_t(limits[l].id)];
+        if (guess.size() == n)
+          AinvG[l] = guess;
+        else
+          AinvG[l].setZero(n);
         solve(g, AinvG[l], matrix_changed);
+        guess = AinvG[l];
         ++timing_.limit_solves;
       }
     // S lambda = c / h + g^T u0, S = h g^T A^-1 g.
@@ -605,7 +723,7 @@ template <int D> void Simulation<D>::step_implicit() {
   // factor while nothing else (spline springs, force-field blocks) entered it.
   const bool plain = elastic_.is_linear() && !with_splines && !field_jacobians_;
   const bool reuse = plain && factor_valid_ && factor_plain_ && factor_dt_ == h;
-  if (!reuse) A_->set_zero();
+  if (!reuse) A_->set_zero(), factor_current_ = false;
   total_force(x_, v_, t1, F_, /*rayleigh=*/false, reuse ? 0.0 : stiff_scale);
   if (with_splines) add_spline_product(x_, v_, -1.0, 0.0, 1.0, F_); // + C_s v0
   add_field_damping_product(v_, -1.0, F_);                          // + C_f v0
@@ -614,6 +732,7 @@ template <int D> void Simulation<D>::step_implicit() {
   unknowns_->restrict(G_, x_, b_);
   add_rigid_rhs(b_, h, true);
   if (!reuse) assemble_rest(x_, mass_scale, h * h, h, with_splines, h * h, h);
+  if (!reuse && use_warp_) update_warp();
   const long factorizations = timing_.factorizations;
   solve(b_, u_, !reuse);
   if (timing_.factorizations > factorizations) factor_plain_ = plain, factor_dt_ = h;
@@ -629,7 +748,7 @@ template <int D> void Simulation<D>::step_implicit() {
       move(u, h, xt_);
       if (skeleton_) skeleton_->set_state(q0);
       unknowns_->prolong(u, x_, vt_);
-      if (matrix) A_->set_zero();
+      if (matrix) A_->set_zero(), factor_current_ = false;
       total_force(xt_, vt_, t1, F_, true, matrix ? stiff_scale : 0.0);
       G_ = (vt_ - v_) * mass_.asDiagonal();
       G_ -= h * F_;
@@ -706,7 +825,7 @@ template <int D> void Simulation<D>::step_static() {
       1e-10 * elastic_.element_stiffness(0, x_).diagonal().mean() / (mass_.mean() + 1e-300);
   vt_.setZero(D, x_.cols());
   auto residual = [&](const Points& x, Eigen::VectorXd& r, bool matrix) {
-    if (matrix) A_->set_zero();
+    if (matrix) A_->set_zero(), factor_current_ = false;
     total_force(x, vt_, t1, F_, false, matrix ? 1.0 : 0.0);
     unknowns_->restrict(F_, x, r);
     add_rigid_rhs(r, 1.0, false); // gravity on the bones' volume

@@ -108,8 +108,11 @@ template <int D> struct SimulationSpec {
   /// Static solves always factorise.
   enum class Refactor { Always, Adaptive } refactor = Refactor::Adaptive;
   double cg_tolerance = 1e-10; ///< relative residual |b - A x| / |b| at which CG stops
-  int cg_refactor = 8;         ///< CG iterations above which the next solve refactorises
+  int cg_refactor = 30;        ///< CG iterations above which the next solve refactorises
   int cg_max_iterations = 40;  ///< CG gives up (and the solve factorises) after this many
+  /// Threads of the element loops and of the sparse factorisation (CHOLMOD's OpenMP and the
+  /// BLAS). Results do not depend on it: every sum is formed in the same order.
+  int threads = 1;
 };
 
 /// Names of the timed stages, in the order they run.
@@ -225,6 +228,10 @@ public:
     long cg_iterations = 0; ///< their iterations in total
     long cg_failures = 0;   ///< CG solves that needed a fresh factorisation instead
     long limit_solves = 0;  ///< extra solves for active joint limits
+    /// Within the integrate stage: the element passes (forces, rotations, stiffness and its
+    /// scatter), the rest of the assembly (masses, spline springs, fields, bones), the
+    /// factorisations and the solves (direct and CG) [s].
+    double elements_s = 0, assembly_s = 0, factor_s = 0, solve_s = 0;
   };
   const Timing& timing() const { return timing_; }
   /// How the last Newton solve of a step ended (static solves, and implicit steps with more
@@ -313,6 +320,9 @@ private:
   bool use_lu_ = false; // unsymmetric matrix (a spline with W != B in the matrix)
   bool factor_valid_ = false;
   bool factor_plain_ = false; // the factor is of M + hC + h^2 K alone (reusable)
+  bool factor_current_ = false; // the factor is of the matrix as assembled now
+  double factor_cost_ = 0, cycle_cost_ = 0; // in CG iterations (see solve())
+  long cycle_steps_ = 0;
   bool refactor_next_ = true; // CG needed too many iterations: factorise the next matrix
   double factor_dt_ = 0;
   Timing timing_;
@@ -335,6 +345,19 @@ private:
   Checkpoint checked_; // the last state the energy guard passed
   Points F_, G_, xt_, vt_, p_, pv_, q_;
   Eigen::VectorXd b_, u_, du_, r_;
+  std::vector<Eigen::VectorXd> limit_guess_; // per Skeleton::Limit::id: A^-1 g of the last step
+  // Warp-cancelling preconditioner of CG (co-rotational): the body's local rotation since the
+  // last factorisation, per free vertex (the mean rotation of its elements) and per bone.
+  struct Warp : LinearSolver::Warp {
+    const Simulation* sim = nullptr;
+    void apply(Eigen::VectorXd& v, bool transpose) const override;
+  };
+  void update_warp();
+  Warp warp_;
+  bool use_warp_ = false;
+  bool rotations_warm_ = false; // elem_rot_ holds the rotations of an earlier pass
+  std::vector<typename S::Mat> elem_rot_, vert_rot_, vert_rot_f_, warp_q_, bone_rot_f_, bone_q_;
+  Eigen::VectorXd vert_weight_;
   double energy0_ = 0, capacity_max_ = 0, work_scale_ = 0;
 };
 

@@ -68,7 +68,7 @@ Skeleton<D>::Skeleton(const Mesh<D>& mesh, const Eigen::VectorXd& weights,
     Bone bone;
     bone.spec = std::move(specs[b]);
     auto& sp = bone.spec;
-    auto fail = [&](const std::string& what) { throw Error("bone " + sp.name + ": " + what); };
+    auto fail = [&](const std::string& what) { throw BoneError(b, "bone " + sp.name + ": " + what); };
     if (sp.elements.empty()) fail("has no elements");
     if (!(sp.density > 0)) fail("density must be > 0");
     if (sp.parent >= b || sp.parent < -1)
@@ -106,13 +106,12 @@ Skeleton<D>::Skeleton(const Mesh<D>& mesh, const Eigen::VectorXd& weights,
         if (!(j.axis.norm() > 0)) fail("a hinge needs a non-zero axis");
         j.axis.normalize();
       }
-      if (j.type == Type::Ball && j.cone_angle < M_PI) {
-        if (!(j.cone_axis.norm() > 0) || !(j.bone_axis.norm() > 0))
-          fail("a cone limit needs a non-zero cone_axis and bone_axis");
-        j.cone_axis.normalize();
-        j.bone_axis.normalize();
-      }
+      if (j.type == Type::Ball && j.cone_angle < M_PI &&
+          (!(j.cone_axis.norm() > 0) || !(j.bone_axis.norm() > 0)))
+        fail("a cone limit needs a non-zero cone_axis and bone_axis");
     }
+    if (j.bone_axis.norm() > 0) j.bone_axis.normalize();
+    if (j.cone_axis.norm() > 0) j.cone_axis.normalize();
     if (j.min_angle > j.max_angle) fail("min_angle must be <= max_angle");
     bone.own_dofs = j.type == Type::Fixed   ? 0
                     : j.type == Type::Hinge ? 1
@@ -306,7 +305,7 @@ template <int D> std::vector<typename Skeleton<D>::Limit> Skeleton<D>::limits(do
       for (int side = 0; side < 2; ++side) {
         const double c = side == 0 ? th - j.max_angle : j.min_angle - th;
         if (!(c > -margin)) continue;
-        Limit l{b, c, Eigen::VectorXd::Zero(n_dofs_)};
+        Limit l{b, 2 * b + side, c, Eigen::VectorXd::Zero(n_dofs_)};
         l.grad[bone.first_dof] = side == 0 ? 1.0 : -1.0;
         out.push_back(std::move(l));
       }
@@ -321,7 +320,7 @@ template <int D> std::vector<typename Skeleton<D>::Limit> Skeleton<D>::limits(do
         const Vec dxn = bone_axis(b).cross(n);
         const double s = dxn.norm();
         if (!(s > 1e-12)) continue; // on the cone axis: far from the limit
-        Limit l{b, c, Eigen::VectorXd::Zero(n_dofs_)};
+        Limit l{b, 2 * b, c, Eigen::VectorXd::Zero(n_dofs_)};
         l.grad.template segment<3>(bone.first_dof) = -dxn / s; // d phi / dt = grad . omega
         out.push_back(std::move(l));
       }

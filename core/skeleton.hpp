@@ -146,6 +146,7 @@ public:
   /// One-sided constraint c(q) <= 0 with gradient grad . u = dc/dt (over the joint rates).
   struct Limit {
     int bone;
+    int id; ///< 2 bone + (0 upper or cone, 1 lower): the same limit in every step
     double c;
     Eigen::VectorXd grad; ///< size n_dofs
   };

@@ -96,15 +96,25 @@ TEST_CASE_TEMPLATE("free body with an active spline: linear momentum stays zero"
     for (Transfer scheme : kSchemes) {
       CAPTURE(std::string(name(integrator)));
       CAPTURE(std::string(name(scheme)));
-      Simulation<D> sim(mesh, free_spec<D>(scheme, integrator));
-      REQUIRE(sim.splines()[0].binding.fallbacks() == 0);
-      const Drift<D> d = run_and_track(sim, integrator == Integrator::SymplecticEuler ? 300 : 60);
-      const double m = total_mass(sim);
-      MESSAGE(std::string(name(integrator)), " ", std::string(name(scheme)),
-              ": max |p| / (m v) = ", d.p / (m * d.speed), ", typical speed ", d.speed, " m/s");
-      REQUIRE(d.speed > 1e-3); // the spline did move the body
-      // Round-off bound: |p| <= 1e-10 m v, v = max over the run of sqrt(2 KE / m).
-      CHECK(d.p <= 1e-10 * m * d.speed);
+      // Exact solves (a factorisation every step) conserve momentum to round-off; conjugate
+      // gradients stopped at a relative residual tol leave an error of that order.
+      using Refactor = typename SimulationSpec<D>::Refactor;
+      for (Refactor refactor : {Refactor::Always, Refactor::Adaptive}) {
+        if (integrator == Integrator::SymplecticEuler && refactor == Refactor::Adaptive) continue;
+        SimulationSpec<D> spec = free_spec<D>(scheme, integrator);
+        spec.refactor = refactor;
+        Simulation<D> sim(mesh, spec);
+        REQUIRE(sim.splines()[0].binding.fallbacks() == 0);
+        const Drift<D> d = run_and_track(sim, integrator == Integrator::SymplecticEuler ? 300 : 60);
+        const double m = total_mass(sim);
+        const bool cg = refactor == Refactor::Adaptive;
+        MESSAGE(std::string(name(integrator)), " ", std::string(name(scheme)), std::string(cg ? " (CG)" : ""),
+                ": max |p| / (m v) = ", d.p / (m * d.speed), ", typical speed ", d.speed, " m/s");
+        REQUIRE(d.speed > 1e-3); // the spline did move the body
+        // Round-off bound: |p| <= 1e-10 m v, v = max over the run of sqrt(2 KE / m); with CG,
+        // 10 tol m v per run.
+        CHECK(d.p <= (cg ? 10 * spec.cg_tolerance : 1e-10) * m * d.speed);
+      }
     }
 }
 

@@ -93,6 +93,7 @@ int count_occurrences(const std::string& text, const std::string& what) {
 // figures and one without (what was rendered and what was skipped for it).
 app::json comparable(app::json r) {
   for (const char* k : {"wall_time_s", "bind_s", "stage_ms", "rendering", "skipped"}) r.erase(k);
+  if (r.contains("solver")) r["solver"].erase("ms_per_step"); // timings
   return r;
 }
 
