@@ -50,8 +50,18 @@ file(GLOB ACTSPLINE_SRC2D_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src2d/*.
 add_library(actspline_src2d STATIC ${ACTSPLINE_SRC2D_SOURCES})
 target_link_libraries(actspline_src2d PUBLIC actspline_core box2d::box2d)
 file(GLOB ACTSPLINE_SRC3D_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src3d/*.cpp)
+list(REMOVE_ITEM ACTSPLINE_SRC3D_SOURCES ${CMAKE_SOURCE_DIR}/src3d/arm_gmsh.cpp
+     ${CMAKE_SOURCE_DIR}/src3d/arm_mesher_main.cpp)
 add_library(actspline_src3d STATIC ${ACTSPLINE_SRC3D_SOURCES})
 target_link_libraries(actspline_src3d PUBLIC actspline_core)
+# The arm's mesher runs Gmsh (Debian libgmsh-dev, OpenCASCADE) in a program of its own, so that
+# only making a mesh loads Gmsh's libraries (src3d/arm_gmsh.cpp).
+add_executable(actspline-arm-mesher ${CMAKE_SOURCE_DIR}/src3d/arm_mesher_main.cpp
+                                    ${CMAKE_SOURCE_DIR}/src3d/arm_gmsh.cpp)
+target_link_libraries(actspline-arm-mesher PRIVATE actspline_core gmsh)
+target_compile_definitions(actspline_src3d
+                           PRIVATE ACTSPLINE_ARM_MESHER="$<TARGET_FILE:actspline-arm-mesher>")
+add_dependencies(actspline_src3d actspline-arm-mesher)
 
 # render: Cairo figures of the pipeline stages, drawn from read-only snapshots of a Simulation.
 # Core never includes Cairo; render never changes the simulation.

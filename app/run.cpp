@@ -3,13 +3,17 @@
 #include "app/outputs.hpp"
 #include "app/scene_io.hpp"
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <unistd.h>
 
 namespace actspline::app {
+
+template <int D> using Vec = typename Simplex<D>::Vec;
 
 void write_atomically(const std::string& path, const std::string& text) {
   write_file_atomically(path, [&](const std::string& tmp) {
@@ -74,9 +78,36 @@ template <int D> json metrics(const Simulation<D>& sim) {
          {"rest_length", rest},
          {"length", now},
          {"strain", now / rest - 1},
-         {"middle_half_strain", middle_strain<D>(sim.spline_points(s), sp.binding.p0)}});
+         {"middle_half_strain", middle_strain<D>(sim.spline_points(s), sp.binding.p0)},
+         {"alpha_mean", sp.alpha.mean()},
+         {"alpha_min", sp.alpha.minCoeff()}});
   }
   m["splines"] = lengths;
+  if (const auto* sk = sim.skeleton()) {
+    // Joint angles [deg]: a hinge's (0 at rest), a 3D ball joint's bone axis against its cone
+    // axis, and its elevation (the angle of the bone axis above the plane normal to up: against
+    // gravity when there is gravity, else +y).
+    constexpr double deg = 180 / 3.14159265358979323846;
+    Vec<D> up = Vec<D>::Unit(1);
+    if (sim.spec().gravity.norm() > 0) up = -sim.spec().gravity.normalized();
+    json bones = json::array();
+    for (int b = 0; b < sk->n_bones(); ++b) {
+      const auto type = sk->spec(b).joint.type;
+      json jb = {{"name", sk->spec(b).name}, {"joint", name<D>(type)}};
+      if (type == JointSpec<D>::Type::Hinge || (D == 2 && type == JointSpec<D>::Type::Ball))
+        jb["angle"] = sk->angle(b) * deg;
+      const Vec<D> axis = sk->bone_axis(b);
+      if (axis.norm() > 0) {
+        jb["axis"] = vector(axis);
+        jb["elevation"] = std::asin(std::clamp(axis.dot(up), -1.0, 1.0)) * deg;
+        if constexpr (D == 3)
+          if (type == JointSpec<D>::Type::Ball) jb["cone_angle"] = sk->cone_angle_now(b) * deg;
+      }
+      jb["pivot"] = vector(sk->pivot(b));
+      bones.push_back(jb);
+    }
+    m["bones"] = bones;
+  }
   return m;
 }
 
@@ -194,7 +225,16 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
   report["stage_ms"] = stage_ms;
   report["solver"] = {{"factorizations", tm.factorizations},
                       {"solves", tm.solves},
-                      {"newton_iterations", tm.newton_iterations}};
+                      {"newton_iterations", tm.newton_iterations},
+                      {"cg_solves", tm.cg_solves},
+                      {"cg_iterations", tm.cg_iterations},
+                      {"cg_failures", tm.cg_failures},
+                      {"limit_solves", tm.limit_solves},
+                      {"ms_per_step",
+                       {{"elements", tm.elements_s * per},
+                        {"assembly", tm.assembly_s * per},
+                        {"factorization", tm.factor_s * per},
+                        {"solve", tm.solve_s * per}}}};
   json skipped = json::array();
   for (auto& [what, why] : sim.skipped()) skipped.push_back({{"stage", what}, {"why", why}});
   bool rigid = false;

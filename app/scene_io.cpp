@@ -5,9 +5,11 @@
 #include "core/gmsh.hpp"
 #include "src2d/generators.hpp"
 #include "src2d/rigid_world.hpp"
+#include "src3d/arm.hpp"
 #include "src3d/generators.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -113,11 +115,14 @@ template <int D> Vec<D> vec(const json& j) {
 template <int D> struct Frame { std::function<Vec<D>(double, const Eigen::Vector2d&)> point; };
 
 template <int D>
-std::shared_ptr<const Mesh<D>> make_mesh(const json& m, const std::string& file, Frame<D>& frame) {
+std::shared_ptr<const Mesh<D>> make_mesh(const json& m, const std::string& file, Frame<D>& frame,
+                                         MeshInfo& info) {
   const std::string type = m["type"];
+  info.generator = type;
+  const auto t0 = std::chrono::steady_clock::now();
   Points<D> X;
   typename Simplex<D>::Elements T;
-  const bool generated3 = type == "box" || type == "cylinder";
+  const bool generated3 = type == "box" || type == "cylinder" || type == "arm";
   const bool generated2 = type == "rectangle" || type == "capsule" || type == "snake";
   if ((D == 2 && generated3) || (D == 3 && generated2))
     throw SceneError(file, "/mesh/type",
@@ -153,8 +158,20 @@ std::shared_ptr<const Mesh<D>> make_mesh(const json& m, const std::string& file,
       } else if (type == "cylinder") {
         tm = src3d::cylinder(m["length"], m["radius"], m["n_along"], m["n_radial"]);
         bf = src3d::cylinder_frame(m["length"], m["radius"]);
+      } else if (type == "arm") {
+        src3d::ArmShape shape;
+        shape.size = m["size"], shape.torso_size = m["torso_size"];
+        shape.bone_size = m["bone_size"], shape.optimize_threshold = m["optimize_threshold"];
+        const src3d::ArmMesh am =
+            src3d::arm(shape, m["cache"].get<bool>() ? src3d::default_cache_dir() : "");
+        tm = am.mesh;
+        info.region = am.region;
+        info.from_cache = am.from_cache;
+        info.cache_file = am.cache_file;
       }
-      if (generated3) {
+      if (type == "arm") {
+        X = tm.X, T = tm.T;
+      } else if (generated3) {
         X = tm.X, T = tm.T;
         frame.point = [bf](double u, const Eigen::Vector2d& w) { return bf.point(u, w[0], w[1]); };
       }
@@ -194,9 +211,19 @@ std::shared_ptr<const Mesh<D>> make_mesh(const json& m, const std::string& file,
     try {
       auto g = read_gmsh<D>(p.string());
       X = g.X, T = g.T;
+      info.region = g.region;
     } catch (const Error& e) {
       throw SceneError(file, "/mesh/path", e.what());
     }
+  }
+  info.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (info.region.empty()) info.region.assign(size_t(T.cols()), 0);
+  if constexpr (D == 3) {
+    const src3d::TetQuality q = src3d::tet_quality(src3d::TetMesh{X, T});
+    info.has_quality = true;
+    info.min_dihedral = q.min_dihedral, info.p01_dihedral = q.p01_dihedral;
+    info.max_dihedral = q.max_dihedral, info.worst_radius_ratio = q.worst_radius_ratio;
+    info.worst_tet = q.worst_tet;
   }
   try {
     return std::make_shared<const Mesh<D>>(std::move(X), std::move(T));
@@ -471,6 +498,88 @@ bool present(const json& j, const char* key) {
 
 } // namespace
 
+namespace {
+
+// The bones of a scene: elements by region or by box, parents by name, angles in degrees.
+template <int D>
+std::vector<BoneSpec<D>> read_bones(const json& bones, const Mesh<D>& mesh,
+                                    const std::vector<int>& region, const std::string& file) {
+  using Type = typename JointSpec<D>::Type;
+  constexpr double deg = 3.14159265358979323846 / 180;
+  std::vector<BoneSpec<D>> out;
+  const auto& T = mesh.elements();
+  for (size_t i = 0; i < bones.size(); ++i) {
+    const json& b = bones[i];
+    const std::string ptr = "/bones/" + std::to_string(i);
+    BoneSpec<D> s;
+    s.name = b["name"];
+    for (const auto& o : out)
+      if (o.name == s.name) throw SceneError(file, ptr + "/name", "'" + s.name + "' is used twice");
+    if (b.contains("region") == b.contains("box"))
+      throw SceneError(file, ptr, "give exactly one of region or box");
+    if (b.contains("region")) {
+      const int r = b["region"];
+      for (int e = 0; e < mesh.n_elements(); ++e)
+        if (region[size_t(e)] == r) s.elements.push_back(e);
+      if (s.elements.empty())
+        throw SceneError(file, ptr + "/region",
+                         "no element of the mesh is in region " + std::to_string(r));
+    } else {
+      const Vec<D> lo = vec<D>(b["box"]["min"]), hi = vec<D>(b["box"]["max"]);
+      for (int e = 0; e < mesh.n_elements(); ++e) {
+        Vec<D> c = Vec<D>::Zero();
+        for (int k = 0; k <= D; ++k) c += mesh.rest().col(T(k, e));
+        c /= D + 1;
+        if ((c.array() >= lo.array()).all() && (c.array() <= hi.array()).all())
+          s.elements.push_back(e);
+      }
+      if (s.elements.empty())
+        throw SceneError(file, ptr + "/box", "no element's centroid is inside the box");
+    }
+    s.density = b["density"];
+    if (b.contains("parent")) {
+      const std::string p = b["parent"];
+      s.parent = -2;
+      for (size_t k = 0; k < out.size(); ++k)
+        if (out[k].name == p) s.parent = int(k);
+      if (s.parent == -2)
+        throw SceneError(file, ptr + "/parent",
+                         "no bone named '" + p + "' before this one (list parents first)");
+    }
+    const json& jn = b["joint"];
+    const std::string type = jn["type"];
+    auto& J = s.joint;
+    J.type = type == "hinge" ? Type::Hinge
+             : type == "ball" ? Type::Ball
+             : type == "free" ? Type::Free
+                              : Type::Fixed;
+    if (jn.contains("pivot")) J.pivot = vec<D>(jn["pivot"]);
+    if (jn.contains("min_angle")) J.min_angle = jn["min_angle"].get<double>() * deg;
+    if (jn.contains("max_angle")) J.max_angle = jn["max_angle"].get<double>() * deg;
+    if (J.min_angle > J.max_angle)
+      throw SceneError(file, ptr + "/joint/max_angle", "must be >= min_angle");
+    if constexpr (D == 3) {
+      if (J.type == Type::Hinge) {
+        if (!jn.contains("axis"))
+          throw SceneError(file, ptr + "/joint/axis", "a 3D hinge needs its axis");
+        J.axis = vec<D>(jn["axis"]);
+      }
+      if (jn.contains("bone_axis")) J.bone_axis = vec<D>(jn["bone_axis"]);
+      if (jn.contains("cone_axis")) J.cone_axis = vec<D>(jn["cone_axis"]);
+      if (J.type == Type::Ball && jn.contains("cone_angle") && jn["cone_angle"] < 180) {
+        if (!jn.contains("cone_axis") || !jn.contains("bone_axis"))
+          throw SceneError(file, ptr + "/joint",
+                           "a cone limit needs cone_axis and bone_axis (rest directions)");
+        J.cone_angle = jn["cone_angle"].get<double>() * deg;
+      }
+    }
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+} // namespace
+
 BindOptions bind_options(const json& t) {
   BindOptions b;
   b.scheme = t["scheme"] == "average"      ? Transfer::Average
@@ -516,7 +625,7 @@ template <int D> LoadedScene<D> build_scene(const json& j, const std::string& fi
   } else if (!present(j, "mesh")) {
     throw SceneError(file, "/mesh", "required (a mesh, or letters that generate the bodies)");
   } else {
-    sc.mesh = make_mesh<D>(j["mesh"], file, frame);
+    sc.mesh = make_mesh<D>(j["mesh"], file, frame, sc.mesh_info);
   }
   const Mesh<D>& mesh = *sc.mesh;
 
@@ -532,6 +641,7 @@ template <int D> LoadedScene<D> build_scene(const json& j, const std::string& fi
     }
   }
   if (j.contains("gravity")) sc.spec.gravity = vec<D>(j["gravity"]);
+  sc.spec.bones = read_bones<D>(j["bones"], mesh, sc.mesh_info.region, file);
 
   for (size_t i = 0; i < j["splines"].size(); ++i) {
     const json& s = j["splines"][i];
@@ -631,6 +741,8 @@ template <int D> Simulation<D> make_simulation(const Scene<D>& scene, const std:
     return sim;
   } catch (const SplineError& e) {
     throw SceneError(file, "/splines/" + std::to_string(e.spline), e.what());
+  } catch (const BoneError& e) {
+    throw SceneError(file, "/bones/" + std::to_string(e.bone), e.what());
   } catch (const Error& e) {
     throw SceneError(file, "", e.what());
   }

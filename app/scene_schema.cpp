@@ -87,6 +87,19 @@ Schema make_mesh() {
                             positive("radius", 0.05, "m", "radius"),
                             integer("n_along", 20, 1, 10000, "slices along x"),
                             integer("n_radial", 4, 1, 1000, "cells across the section")};
+  s.variants["arm"] = {
+      num("size", 0.026, "m", 0.005, 0.1,
+          "target element size in the arm and shoulder (0.026: about 7000 tets)"),
+      num("torso_size", 0.07, "m", 0.005, 0.3, "target element size in the torso and head"),
+      num("bone_size", 0.75, "", 0.2, 1, "element size in and on the bones, times size", true),
+      num("optimize_threshold", 0.45, "", 0, 0.9,
+          "Gmsh optimises the tets whose quality is below this"),
+      boolean("cache", true,
+              "keep the mesh (when meshing took > 1 s) in $ACTSPLINE_CACHE, "
+              "$XDG_CACHE_HOME/actspline or ~/.cache/actspline, named by its parameters")};
+  s.variant_docs["arm"] =
+      "the cartoon upper body of Figure 1 (3D, meshed by Gmsh): regions 0 tissue, 1 shoulder "
+      "girdle, 2 humerus, 3 forearm bone";
   Field v = of(Kind::Matrix, "vertices", nullptr, "m", "one [x, y] or [x, y, z] per vertex");
   v.required = true, v.min_items = 3;
   Field e = of(Kind::Matrix, "elements", nullptr, "",
@@ -137,6 +150,46 @@ Schema make_selection(const Schema& box, bool with_force) {
     s.fields.push_back(f);
   }
   return s;
+}
+
+Schema make_joint() {
+  Schema s = schema("joint");
+  s.discriminator = "type";
+  Field pivot = of(Kind::Vector, "pivot", nullptr, "m", "joint centre at rest");
+  pivot.required = true;
+  Field axis = of(Kind::Vector, "axis", nullptr, "", "3D: rotation axis at rest (2D: z)");
+  s.variants["fixed"] = {};
+  s.variant_docs["fixed"] = "welded to the parent (to the world for a root)";
+  s.variants["hinge"] = {pivot, axis,
+                         num("min_angle", -180.0, "deg", -360, 360, "lower limit (0 at rest)"),
+                         num("max_angle", 180.0, "deg", -360, 360, "upper limit")};
+  s.variant_docs["hinge"] = "rotation about one axis through the pivot";
+  s.variants["ball"] = {
+      pivot, num("cone_angle", 180.0, "deg", 0, 180,
+                 "3D: the bone axis stays within this angle of the cone axis (180: no limit)"),
+      of(Kind::Vector, "cone_axis", nullptr, "", "3D: cone axis at rest (fixed in the parent)"),
+      of(Kind::Vector, "bone_axis", nullptr, "", "3D: the bone's own axis at rest"),
+      num("min_angle", -180.0, "deg", -360, 360, "2D: lower limit of the rotation"),
+      num("max_angle", 180.0, "deg", -360, 360, "2D: upper limit")};
+  s.variant_docs["ball"] = "any rotation about the pivot (2D: a hinge)";
+  s.variants["free"] = {};
+  s.variant_docs["free"] = "any rigid motion (a root that is not held)";
+  return s;
+}
+
+Schema make_bone(const Schema& box, const Schema& joint) {
+  Field name = of(Kind::String, "name", nullptr, "", "label; children name it as parent");
+  name.required = true;
+  Field region = integer("region", nullptr, 0, 1000000,
+                         "the mesh region the bone is (arm: 1 girdle, 2 humerus, 3 forearm; a "
+                         ".msh file: a physical group)");
+  return schema(
+      "bone", {name, region,
+               object("box", box, "the elements whose centroid is inside this box (rest)", nullptr),
+               positive("density", 1900.0, "kg/m^3", "of the bone's own elements"),
+               of(Kind::String, "parent", nullptr, "", "the parent bone's name (none: the world)"),
+               object("joint", joint, "how the bone hangs from its parent",
+                      json{{"type", "fixed"}})});
 }
 
 Schema make_transfer() {
@@ -226,8 +279,10 @@ Schema make_integrator() {
               "preconditioned by the last factorisation and refactorise when that needs more "
               "than cg_refactor iterations (adaptive), or factorise for every solve (always)"),
        num("cg_tolerance", 1e-10, "", 0, 1, "relative residual at which CG stops", true),
-       integer("cg_refactor", 8, 0, 1000,
-               "CG iterations above which the next solve factorises afresh"),
+       integer("cg_refactor", 30, 0, 1000,
+               "CG iterations above which the next solve factorises afresh (it also does when "
+               "a solve's CG costs more than the average since the last factorisation, that "
+               "included)"),
        integer("cg_max_iterations", 40, 1, 10000,
                "CG gives up after this many iterations (and the solve factorises)")});
 }
@@ -463,6 +518,7 @@ const Schema& scene_schema() {
   static const Schema rigid_body = make_rigid_body(), arena = make_arena(),
                       contact = make_contact(), rigid = make_rigid(rigid_body, arena, contact);
   static const Schema snake = make_snake(), letters = make_letters(transfer, snake);
+  static const Schema joint = make_joint(), bone = make_bone(box, joint);
   static const Schema integrator = make_integrator(),
                       outputs = make_outputs(figure, frames, timelapse, charts);
   static const Schema scene = [&] {
@@ -473,6 +529,9 @@ const Schema& scene_schema() {
                   {dim, m, object("material", material, "passive material"),
                    objects("pins", pin, "vertices held at their rest position"),
                    objects("loads", load, "constant nodal forces"), grav,
+                   objects("bones", bone,
+                           "rigid bones on joints; their vertices follow the joints (listed "
+                           "parents first)"),
                    objects("splines", spline, "activation splines"),
                    object("integrator", integrator, "time integration"),
                    object("friction", friction,

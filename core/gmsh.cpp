@@ -116,6 +116,7 @@ template <int D> struct RawElement {
   long long tag;
   std::array<long long, D + 1> nodes;
   int line;
+  long long region; ///< physical tag (2.x: the first tag); 4.1: the entity tag until resolved
 };
 
 /// Element dimension of the Gmsh element types up to 31 (-1 if unknown): points (15), lines
@@ -139,6 +140,8 @@ template <int D> struct Parser {
   std::unordered_map<long long, int> node_index;
   std::vector<RawElement<D>> elements;
   long long other_same_dim = 0; ///< elements of dimension D that are not of type kType
+  /// 4.1 $Entities: the first physical tag of each entity of dimension D.
+  std::unordered_map<long long, long long> entity_physical;
 
   void add_node(long long tag, const double* x, int line) {
     if (!node_index.emplace(tag, static_cast<int>(nodes.size())).second)
@@ -199,8 +202,8 @@ template <int D> struct Parser {
     end_section("Nodes");
   }
 
-  void add_element(long long tag, size_t first, int line) {
-    RawElement<D> e{tag, {}, line};
+  void add_element(long long tag, size_t first, int line, long long region) {
+    RawElement<D> e{tag, {}, line, region};
     for (int k = 0; k <= D; ++k)
       e.nodes[static_cast<size_t>(k)] = in.integer(first + static_cast<size_t>(k), "a node tag");
     elements.push_back(e);
@@ -224,7 +227,8 @@ template <int D> struct Parser {
           if (in.tokens().size() != want)
             in.expected(std::string("an element of type ") + std::to_string(kType) + " with " +
                         std::to_string(ntags) + " tags and " + std::to_string(D + 1) + " nodes");
-          add_element(tag, 3 + static_cast<size_t>(ntags), in.number());
+          add_element(tag, 3 + static_cast<size_t>(ntags), in.number(),
+                      ntags > 0 ? in.integer(3, "a physical tag") : 0);
         } else if (element_dim(type) == D) {
           ++other_same_dim;
         }
@@ -240,6 +244,7 @@ template <int D> struct Parser {
         const char* bh = "an element block 'entityDim entityTag elementType numElementsInBlock'";
         in.need(bh);
         in.count(4, bh);
+        const long long entity = in.integer(1, bh);
         const long long type = in.integer(2, bh), n = in.integer(3, bh);
         if (n < 0) in.expected(bh);
         for (long long i = 0; i < n; ++i) {
@@ -248,7 +253,7 @@ template <int D> struct Parser {
           if (type == kType) {
             in.count(D + 2,
                      std::string("an element 'tag") + (D == 2 ? " n1 n2 n3'" : " n1 n2 n3 n4'"));
-            add_element(in.integer(0, what), 1, in.number());
+            add_element(in.integer(0, what), 1, in.number(), entity);
           } else if (element_dim(type) == D) {
             ++other_same_dim;
           }
@@ -260,6 +265,31 @@ template <int D> struct Parser {
                 std::to_string(seen));
     }
     end_section("Elements");
+  }
+
+  // 4.1: 'numPoints numCurves numSurfaces numVolumes', then one line per entity: points 'tag x
+  // y z numPhysicalTags tags...', others 'tag minX minY minZ maxX maxY maxZ numPhysicalTags
+  // tags... numBoundingEntities tags...'. Only the physical tags of dimension-D entities matter.
+  void read_entities() {
+    const char* head = "'numPoints numCurves numSurfaces numVolumes'";
+    in.need(head);
+    in.count(4, head);
+    long long count[4];
+    for (int d = 0; d < 4; ++d) {
+      count[d] = in.integer(static_cast<size_t>(d), head);
+      if (count[d] < 0) in.expected(head);
+    }
+    for (int d = 0; d < 4; ++d)
+      for (long long i = 0; i < count[d]; ++i) {
+        const char* what = "an entity 'tag ... numPhysicalTags physicalTags...'";
+        in.need(what);
+        const size_t at = d == 0 ? 4 : 7; // where numPhysicalTags stands
+        in.count(at + 1, what, true);
+        const long long np = in.integer(at, what);
+        if (np < 0 || in.tokens().size() < at + 1 + static_cast<size_t>(np)) in.expected(what);
+        if (d == D && np > 0) entity_physical[in.integer(0, what)] = in.integer(at + 1, what);
+      }
+    end_section("Entities");
   }
 
   void skip_section(const std::string& name) {
@@ -305,6 +335,8 @@ template <int D> struct Parser {
         read_nodes();
       } else if (name == "Elements") {
         read_elements();
+      } else if (name == "Entities" && v4) {
+        read_entities();
       } else if (name.rfind("End", 0) == 0) {
         in.fail("unexpected " + std::string(t) + " outside its section");
       } else {
@@ -387,6 +419,15 @@ template <int D> GmshMesh<D> read_gmsh(const std::string& path) {
       ++mesh.flipped;
     }
     mesh.T.col(static_cast<Eigen::Index>(k)) = t;
+  }
+  mesh.region.resize(p.elements.size());
+  for (size_t k = 0; k < p.elements.size(); ++k) {
+    long long r = p.elements[k].region;
+    if (p.v4) {
+      const auto it = p.entity_physical.find(r);
+      if (it != p.entity_physical.end()) r = it->second;
+    }
+    mesh.region[k] = static_cast<int>(r);
   }
   return mesh;
 }

@@ -4,6 +4,7 @@
 #include "core/simplex.hpp"
 
 #include <string>
+#include <vector>
 
 namespace actspline {
 
@@ -12,6 +13,9 @@ template <int D> struct GmshMesh {
   typename Simplex<D>::Points X;   ///< D x #V vertex positions (file units), one column per vertex
   typename Simplex<D>::Elements T; ///< (D+1) x #E vertex indices into X, all positively oriented
   int flipped = 0; ///< how many elements had negative orientation in the file and were flipped
+  /// Per element its region: the physical group it belongs to (MSH 2.x: its first tag; 4.1: the
+  /// first physical tag of its entity, or the entity's own tag when it has none; 0: no tags).
+  std::vector<int> region;
 };
 
 /// Reads a Gmsh ASCII mesh file (format 2.2 and 4.1), keeping the elements of dimension D
