@@ -27,6 +27,7 @@ find_package(doctest REQUIRED)
 find_package(box2d 2.4 REQUIRED) # the rigid world of 2D scenes (src2d/ only)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)
+pkg_check_modules(PNG REQUIRED IMPORTED_TARGET libpng) # figures' PNG files (render/canvas.cpp)
 pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot) # charts: PLplot's Cairo driver
 
 # core: the dimension-templated method. Eigen only: no JSON, Cairo or Box2D.
@@ -47,7 +48,8 @@ target_link_libraries(actspline_src3d PUBLIC actspline_core)
 # Core never includes Cairo; render never changes the simulation.
 file(GLOB ACTSPLINE_RENDER_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/render/*.cpp)
 add_library(actspline_render STATIC ${ACTSPLINE_RENDER_SOURCES})
-target_link_libraries(actspline_render PUBLIC actspline_core PkgConfig::CAIRO PkgConfig::PLPLOT)
+target_link_libraries(actspline_render PUBLIC actspline_core PkgConfig::CAIRO PkgConfig::PNG
+                                              PkgConfig::PLPLOT)
 
 # app: JSON scenes and the `actspline` command (the only place nlohmann-json is included).
 file(GLOB ACTSPLINE_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/app/*.cpp)

@@ -3,9 +3,13 @@
 #include <cairo-pdf.h>
 #include <cairo-svg.h>
 #include <cairo.h>
+#include <png.h>
 
 #include <atomic>
 #include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
 #include <stdexcept>
 
 // LeakSanitizer (the `--sanitize` build) reads this hook: fontconfig, Pango and PLplot keep
@@ -27,13 +31,101 @@ namespace actspline::render {
 
 namespace {
 std::atomic<long> g_surfaces{0};
+
+// Writes an ARGB32 image surface as PNG with libpng: RGB when every pixel is opaque (the
+// figures paint a white background), else RGBA. zlib level 3 and the Sub filter on every row:
+// on an 800-px 3D frame this took 12.6 ms against cairo_surface_write_to_png's 22.9 ms (libpng's
+// defaults: level 6, each row's filter chosen among all five) for a file 1% larger (measured
+// once with a throwaway program, 10 writes each). C style on purpose: libpng reports errors by
+// longjmp, which must not cross C++ objects with destructors.
+bool write_png(cairo_surface_t* s, const char* path) {
+  cairo_surface_flush(s);
+  const int w = cairo_image_surface_get_width(s), h = cairo_image_surface_get_height(s);
+  const int stride = cairo_image_surface_get_stride(s);
+  const unsigned char* data = cairo_image_surface_get_data(s);
+  if (!data || w <= 0 || h <= 0) return false;
+  int opaque = 1;
+  for (int y = 0; y < h && opaque; ++y) {
+    const std::uint32_t* px =
+        reinterpret_cast<const std::uint32_t*>(data + std::size_t(y) * stride);
+    for (int x = 0; x < w; ++x)
+      if ((px[x] >> 24) != 0xFF) {
+        opaque = 0;
+        break;
+      }
+  }
+  FILE* f = std::fopen(path, "wb");
+  if (!f) return false;
+  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
+  png_infop info = png ? png_create_info_struct(png) : nullptr;
+  unsigned char* row = static_cast<unsigned char*>(std::malloc(std::size_t(4) * w));
+  if (!png || !info || !row) {
+    png_destroy_write_struct(&png, info ? &info : nullptr);
+    std::free(row);
+    std::fclose(f);
+    return false;
+  }
+  if (setjmp(png_jmpbuf(png))) {
+    png_destroy_write_struct(&png, &info);
+    std::free(row);
+    std::fclose(f);
+    return false;
+  }
+  png_init_io(png, f);
+  png_set_IHDR(png, info, png_uint_32(w), png_uint_32(h), 8,
+               opaque ? PNG_COLOR_TYPE_RGB : PNG_COLOR_TYPE_RGBA, PNG_INTERLACE_NONE,
+               PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+  png_set_compression_level(png, 3);
+  png_set_filter(png, 0, PNG_FILTER_SUB);
+  png_write_info(png, info);
+  for (int y = 0; y < h; ++y) {
+    const std::uint32_t* px =
+        reinterpret_cast<const std::uint32_t*>(data + std::size_t(y) * stride);
+    unsigned char* o = row;
+    for (int x = 0; x < w; ++x) {
+      const unsigned a = px[x] >> 24;
+      unsigned r = (px[x] >> 16) & 0xFF, g = (px[x] >> 8) & 0xFF, b = px[x] & 0xFF;
+      if (!opaque && a > 0 && a < 255) // cairo stores premultiplied colour
+        r = (r * 255 + a / 2) / a, g = (g * 255 + a / 2) / a, b = (b * 255 + a / 2) / a;
+      *o++ = (unsigned char)r, *o++ = (unsigned char)g, *o++ = (unsigned char)b;
+      if (!opaque) *o++ = (unsigned char)a;
+    }
+    png_write_row(png, row);
+  }
+  png_write_end(png, info);
+  png_destroy_write_struct(&png, &info);
+  std::free(row);
+  return std::fclose(f) == 0;
 }
+} // namespace
 
 void count_surface() {
   ++g_surfaces;
 }
 long surfaces_created() {
   return g_surfaces.load();
+}
+
+double measure_text(const std::string& s, double size, bool bold) {
+  struct Context {
+    cairo_surface_t* surface;
+    cairo_t* cr;
+    Context() : surface(cairo_image_surface_create(CAIRO_FORMAT_ARGB32, 1, 1)) {
+      count_surface();
+      cr = cairo_create(surface);
+    }
+    ~Context() {
+      cairo_destroy(cr);
+      cairo_surface_destroy(surface);
+    }
+  };
+  static thread_local Context ctx;
+  cairo_select_font_face(ctx.cr, kFont, CAIRO_FONT_SLANT_NORMAL,
+                         bold ? CAIRO_FONT_WEIGHT_BOLD : CAIRO_FONT_WEIGHT_NORMAL);
+  cairo_set_font_size(ctx.cr, size);
+  cairo_text_extents_t ext;
+  cairo_text_extents(ctx.cr, s.c_str(), &ext);
+  return ext.x_advance;
 }
 
 Canvas::Canvas(Format format, int width, int height, std::string path)
@@ -150,6 +242,10 @@ void Canvas::gradient_rect(double x, double y, double w, double h,
   cairo_stroke(cr_);
 }
 
+void Canvas::set_antialias(bool on) {
+  cairo_set_antialias(cr_, on ? CAIRO_ANTIALIAS_DEFAULT : CAIRO_ANTIALIAS_NONE);
+}
+
 void Canvas::save_clip(double x, double y, double w, double h) {
   cairo_save(cr_);
   cairo_rectangle(cr_, x, y, w, h);
@@ -167,7 +263,7 @@ void Canvas::finish() {
   cr_ = nullptr;
   cairo_status_t st = CAIRO_STATUS_SUCCESS;
   if (format_ == Format::Png) {
-    st = cairo_surface_write_to_png(surface_, path_.c_str());
+    if (!write_png(surface_, path_.c_str())) st = CAIRO_STATUS_WRITE_ERROR;
   } else {
     cairo_surface_finish(surface_);
     st = cairo_surface_status(surface_);

@@ -29,6 +29,10 @@ void count_surface();
 /// The font every figure uses (Debian fonts-dejavu-core).
 inline constexpr const char* kFont = "DejaVu Sans";
 
+/// Advance width of `s` at `size` in the figures' font, without a figure (for layouts made
+/// before the canvas exists). The first call creates one small measuring surface.
+double measure_text(const std::string& s, double size, bool bold = false);
+
 class Canvas {
 public:
   /// A W x H surface that writes `path` on finish(). Throws std::runtime_error on failure.
@@ -57,10 +61,14 @@ public:
   /// A horizontal colour bar with a thin outline.
   void gradient_rect(double x, double y, double w, double h,
                      const std::vector<std::pair<double, Rgb>>& stops);
+  /// Antialiasing of later fills and strokes (on by default). Off for the faces of a 3D body in
+  /// PNG: neighbouring faces then tile without seams.
+  void set_antialias(bool on);
   void save_clip(double x, double y, double w, double h);
   void restore();
   /// Writes the file (PNG) or finishes the document (SVG, PDF). Throws on failure.
   void finish();
+  Format format() const { return format_; }
 
 private:
   Format format_;

@@ -1,6 +1,7 @@
 #include "render/stages.hpp"
 
 #include "render/canvas.hpp"
+#include "render/style.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -23,6 +24,15 @@ Format parse_format(const std::string& s) {
   if (s == "svg") return Format::Svg;
   if (s == "pdf") return Format::Pdf;
   throw std::invalid_argument("--format must be png, svg or pdf (got " + s + ")");
+}
+
+Look parse_look(const std::string& s) {
+  if (s == "auto") return Look::Auto;
+  if (s == "surface") return Look::Surface;
+  if (s == "see-through") return Look::SeeThrough;
+  if (s == "section") return Look::Section;
+  throw std::invalid_argument("the view must be auto, surface, see-through or section (got " + s +
+                              ")");
 }
 
 const char* stage_letter(Stage s) {
@@ -161,59 +171,7 @@ Rect plot_rect(const Rect& panel, const PanelMetrics& m) {
   return {panel.x + m.pad, panel.y + m.title, panel.w - 2 * m.pad, panel.h - m.title - m.legend};
 }
 
-ArrowScale arrow_scale(const Snapshot2& s, double L_max, double decades) {
-  ArrowScale a;
-  for (const auto& sp : s.splines)
-    if (sp.f.cols() > 0) a.f_max = std::max(a.f_max, sp.f.colwise().norm().maxCoeff());
-  if (s.F_act.cols() > 0) a.f_max = std::max(a.f_max, s.F_act.colwise().norm().maxCoeff());
-  a.f0 = a.f_max * std::pow(10.0, -decades);
-  a.L_max = L_max;
-  return a;
-}
-
-std::string fmt(const char* f, double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, f, v);
-  return buf;
-}
-
-// Compact number: 3 significant digits, scientific outside [1e-3, 1e4).
-std::string num(double v) {
-  const double a = std::abs(v);
-  if (a != 0 && (a < 1e-3 || a >= 1e4)) return fmt("%.2e", v);
-  return fmt("%.3g", v);
-}
-
 // ---- Colours -----------------------------------------------------------------------------------
-
-// Okabe-Ito, without black and yellow (too light on white), as a cyclic palette per spline point.
-constexpr unsigned kPointPalette[] = {0x0072B2, 0xE69F00, 0x009E73, 0xCC79A7, 0x56B4E9, 0xD55E00};
-constexpr int kPalette = 6;
-constexpr unsigned kMeshEdge = 0x9A9A9A, kBoundary = 0x4D4D4D, kSpline = 0x111111;
-
-// Diverging alpha map (PuOr end colours): contracting purple, neutral grey, extending orange.
-Rgb alpha_colour(double alpha, double range) {
-  const Rgb lo = hex(0x5E3C99), mid = hex(0xB0B0B0), hi = hex(0xE66101);
-  const double t = std::clamp((alpha - 1) / range, -1.0, 1.0);
-  return t < 0 ? mix(mid, lo, -t) : mix(mid, hi, t);
-}
-
-double alpha_range(const Snapshot2& s) {
-  double d = 0;
-  for (const auto& sp : s.splines)
-    if (sp.alpha.size() > 0) d = std::max(d, (sp.alpha.array() - 1).abs().maxCoeff());
-  d = std::max(d, 0.05);
-  return std::ceil(d * 20 - 1e-9) / 20; // a round range: 0.05, 0.1, 0.15, ...
-}
-
-// Viridis (matplotlib), 9 stops: perceptually uniform and colour-blind safe.
-Rgb viridis(double t) {
-  static const unsigned stops[] = {0x440154, 0x472D7B, 0x3B528B, 0x2C728E, 0x21918C,
-                                   0x28AE80, 0x5EC962, 0xADDC30, 0xFDE725};
-  t = std::clamp(t, 0.0, 1.0) * 8;
-  const int i = std::min(int(t), 7);
-  return mix(hex(stops[i]), hex(stops[i + 1]), t - i);
-}
 
 // ---- Drawing pieces ----------------------------------------------------------------------------
 
@@ -312,57 +270,9 @@ void force_arrows(Canvas& c, const View& v, const Points2& at, const Points2& F,
   for (Eigen::Index i = 0; i < at.cols(); ++i) {
     const double f = F.col(i).norm();
     if (f <= skip_below) continue;
-    const double L = a.length(f);
-    const double x = v.px(at(0, i)), y = v.py(at(1, i));
-    if (L < 3 * u) {
-      c.circle(x, y, 2.0 * u);
-      c.fill(hex(colour), 1.0);
-    } else {
-      // A white halo under each arrow keeps overlapping arrows apart.
-      c.arrow(x, y, F(0, i) / f, -F(1, i) / f, L, 1.1 * u, std::min(9 * u, 0.5 * L), 3.6 * u);
-      c.stroke(hex(0xFFFFFF), 0.9, 1.6 * u, true);
-      c.fill(hex(colour), 1.0);
-    }
+    force_arrow(c, v.px(at(0, i)), v.py(at(1, i)), F(0, i) / f, -F(1, i) / f, a.length(f), u,
+                hex(colour));
   }
-}
-
-// A log ruler for arrow lengths: ticks at decades of force, labelled in newtons.
-void arrow_scale_bar(Canvas& c, double x, double y, const ArrowScale& a, double u) {
-  if (!(a.f_max > 0)) {
-    c.text(x, y, "no force: all spline forces are zero at this moment", 11 * u);
-    return;
-  }
-  const unsigned dark = 0x333333;
-  c.arrow(x, y, 1, 0, a.L_max, 1.3 * u, std::min(9 * u, 0.5 * a.L_max), 3.6 * u);
-  c.fill(hex(dark), 1.0);
-  c.text(x + a.L_max + 6 * u, y + 4 * u, num(a.f_max) + " N (largest)", 11 * u);
-  const int k0 = int(std::ceil(std::log10(a.f0))), k1 = int(std::floor(std::log10(a.f_max)));
-  double free_from = -1e300;       // labels that would overlap the previous one are left out
-  for (int k = k1; k >= k0; --k) { // from the largest down: the long end is labelled first
-    const double L = a.length(std::pow(10.0, k));
-    c.move_to(x + L, y - 5 * u);
-    c.line_to(x + L, y + 5 * u);
-    c.stroke(hex(dark), 1.0, 1.0 * u);
-    const std::string label = num(std::pow(10.0, k));
-    const double w = c.text_width(label, 9.5 * u);
-    if (k == k1 || x + L + w / 2 + 3 * u < free_from) {
-      c.text(x + L, y + 16 * u, label, 9.5 * u, 0.5);
-      free_from = x + L - w / 2;
-    }
-  }
-}
-
-void alpha_bar(Canvas& c, double x, double y, double w, double h, double range, double u) {
-  std::vector<std::pair<double, Rgb>> stops;
-  for (int i = 0; i <= 10; ++i) {
-    const double t = i / 10.0;
-    stops.push_back({t, alpha_colour(1 - range + 2 * range * t, range)});
-  }
-  c.gradient_rect(x, y, w, h, stops);
-  c.text(x, y + h + 12 * u, num(1 - range) + " contracting", 10 * u, 0.0);
-  c.text(x + w / 2, y + h + 12 * u, "1 neutral", 10 * u, 0.5);
-  c.text(x + w, y + h + 12 * u, "extending " + num(1 + range), 10 * u, 1.0);
-  c.text(x + w / 2, y - 4 * u, "segment colour: alpha", 10.5 * u, 0.5);
 }
 
 // ---- The four stages
@@ -585,13 +495,7 @@ void stage_update(Canvas& c, const Panel& P) {
   const double bw = std::min(260 * u, 0.3 * P.rect.w);
   const double bx = P.rect.x + P.rect.w - P.m.pad - bw - 40 * u;
   if (energy) {
-    std::vector<std::pair<double, Rgb>> stops;
-    for (int i = 0; i <= 10; ++i) stops.push_back({i / 10.0, viridis(i / 10.0)});
-    c.gradient_rect(bx, y - 4 * u, bw, 10 * u, stops);
-    c.text(bx + bw / 2, y - 8 * u, "strain-energy density [J/m^3], sqrt scale", 10.5 * u, 0.5);
-    c.text(bx, y + 18 * u, "0", 10 * u, 0.0);
-    c.text(bx + bw / 4, y + 18 * u, num(emax / 16), 10 * u, 0.5);
-    c.text(bx + bw, y + 18 * u, num(emax), 10 * u, 1.0);
+    energy_bar(c, bx, y - 4 * u, bw, 10 * u, emax, u);
   } else {
     alpha_bar(c, bx, y - 4 * u, bw, 10 * u, P.range, u);
   }
@@ -813,6 +717,56 @@ void render_timelapse(const std::vector<Snapshot2>& moments, Stage stage, const 
              num(range) + ")",
          10.5 * u);
   if (stage == Stage::Forces) arrow_scale_bar(c, x0, y + 48 * u, arrows, u);
+  c.finish();
+}
+
+} // namespace actspline::render
+
+namespace actspline::render {
+
+void render_moments(const std::vector<Snapshot2>& moments, const FigureOptions& opt,
+                    const std::string& path) {
+  if (moments.empty()) throw std::runtime_error(path + ": Figure 1 needs at least one moment");
+  const int n = int(moments.size());
+  // One box and one energy scale for every panel.
+  FigureOptions o = opt;
+  if (!(o.world[2] > o.world[0] && o.world[3] > o.world[1])) {
+    Box b;
+    for (const auto& m : moments) {
+      const Box mb = world_box(m, FigureOptions{});
+      b.add(mb.x0, mb.y0), b.add(mb.x1, mb.y1);
+    }
+    o.world = {b.x0, b.y0, b.x1, b.y1};
+  }
+  for (const auto& m : moments)
+    if (m.energy_density.size() > 0)
+      o.energy_max = std::max(o.energy_max, m.energy_density.maxCoeff());
+  const int W = std::max(o.width, 64);
+  const int cols = std::min(n, 4), rows = (n + cols - 1) / cols;
+  const double pw = double(W) / cols;
+  const double u = metrics(W).u;
+  const double top = kHeader * u;
+  const double ph = o.height > 0 ? (std::max(o.height, 64) - top) / rows
+                                 : auto_panel_height(moments.front(), pw, o);
+  const int H = o.height > 0 ? std::max(o.height, 64) : int(std::lround(top + rows * ph));
+  const Box world = world_box(moments.front(), o);
+  Canvas c(o.format, W, H, path);
+  c.rect(0, 0, W, H);
+  c.fill(hex(0xFFFFFF), 1.0);
+  const std::string t =
+      "Figure 1: " +
+      (moments.front().scene.empty() ? std::string("scene") : moments.front().scene) + ", " +
+      std::to_string(n) + " moments of one run (one box, one energy scale)";
+  c.text(12 * u, 27 * u, t, 19 * u, 0.0, true);
+  for (int k = 0; k < n; ++k) {
+    const Rect r{(k % cols) * pw, top + (k / cols) * ph, pw, ph};
+    draw_panel(c, moments[k], Stage::Update, r, world, o);
+    if (k % cols > 0) {
+      c.move_to(r.x, r.y + 6 * u);
+      c.line_to(r.x, r.y + r.h - 6 * u);
+      c.stroke(hex(0xCCCCCC), 1.0, 1.0 * u);
+    }
+  }
   c.finish();
 }
 

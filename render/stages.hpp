@@ -2,6 +2,7 @@
 // from a Snapshot. PNG, SVG or PDF; the same snapshot and options give the same file.
 #pragma once
 
+#include "render/camera.hpp"
 #include "render/snapshot.hpp"
 
 #include <array>
@@ -12,12 +13,18 @@ namespace actspline::render {
 
 enum class Stage { Binding, Forces, Transfer, Update, All };
 enum class Format { Png, Svg, Pdf };
+/// How a 3D body is drawn. Auto: see-through in stages a-c (the splines are inside), the opaque
+/// surface in stage d. Section: stage d (and Figure 1, the time-lapse) cut by a plane, the cut
+/// filled by strain-energy density; stages a-c stay see-through.
+enum class Look { Auto, Surface, SeeThrough, Section };
 
 /// Parses "a".."d" / "binding", "forces", "transfer", "update" / "all"; throws
 /// std::invalid_argument.
 Stage parse_stage(const std::string& s);
 /// Parses "png", "svg", "pdf"; throws std::invalid_argument.
 Format parse_format(const std::string& s);
+/// Parses "auto", "surface", "see-through", "section"; throws std::invalid_argument.
+Look parse_look(const std::string& s);
 const char* stage_letter(Stage s); ///< "a".."d", "all"
 const char* stage_title(Stage s);  ///< "binding", "spline forces", ...
 const char* extension(Format f);   ///< ".png", ".svg", ".pdf"
@@ -35,6 +42,21 @@ struct FigureOptions {
   /// World box [x0, y0, x1, y1] the panels fit; empty (x1 <= x0): the snapshot's own (rest and
   /// current shape). Frames of one animation share one box, so the camera stays still.
   std::array<double, 4> world{0, 0, 0, 0};
+
+  // ---- 3D figures (ignored in 2D) ----
+  Camera camera; ///< one camera for every panel (and every frame of an animation)
+  Look look = Look::Auto;
+  double opacity = 0.3;      ///< see-through: opacity of the body's surface, 0.05 .. 1
+  double feature_angle = 40; ///< [deg] edges whose faces meet at a larger angle are drawn
+  /// Section plane: through cut_point (unless cut_point_set is false: the centre of the body's
+  /// current box) with normal cut_normal; the half in front of the plane (seen from the camera)
+  /// is removed.
+  Vec3 cut_point = Vec3::Zero();
+  bool cut_point_set = false;
+  Vec3 cut_normal = Vec3::UnitZ();
+  /// World box the camera fits; invalid (the default): the snapshot's own (rest and current
+  /// shape, splines, control points). Frames of one animation share one box.
+  Bounds3 world3;
 };
 
 /// The box [x0, y0, x1, y1] a figure of `s` fits by default: rest and current mesh, splines and
@@ -75,6 +97,11 @@ void render_figure(const Snapshot2& s, Stage stage, const FigureOptions& opt,
 /// rest shape are taken from moments.front(); later moments need only x, time and splines.
 void render_timelapse(const std::vector<Snapshot2>& moments, Stage stage, const FigureOptions& opt,
                       const std::string& path);
+
+/// Figure 1 of a 2D run (the paper's Figure 1 shows two moments of one run): stage d panels side
+/// by side (at most four in a row), one box and one energy scale for all.
+void render_moments(const std::vector<Snapshot2>& moments, const FigureOptions& opt,
+                    const std::string& path);
 
 /// How many Cairo surfaces render/ has created in this process (figures, time-lapses, charts):
 /// lets a test see that a run without outputs never drew.
