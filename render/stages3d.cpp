@@ -517,7 +517,7 @@ void Plan::build_legend(double panel_w) {
   };
   switch (stage) {
   case Stage::Binding: {
-    legend.item(point_swatch(u), "spline point (at rest)");
+    legend.item(point_swatch(u), "spline point (at rest); filled: its neighbourhood is shown");
     bool any_control = false;
     for (const auto& sp : s.splines) any_control = any_control || !sp.control.empty();
     if (any_control)
@@ -775,6 +775,16 @@ void stage_binding(Canvas& c, const Projector& Pj, const Surface& S, const Plan&
     }
   }
   for (const auto& sp : s.splines) spline_points(c, Pj, sp.p0, u);
+  // The points whose neighbourhoods are shown, filled in their colour.
+  colour_index = 0;
+  for (size_t k = 0; k < s.splines.size(); ++k)
+    for (int i = 0; i < int(chosen[k].size()); ++i) {
+      if (!chosen[k][i]) continue;
+      const Vec3 p = Pj.project(s.splines[k].p0.col(i));
+      c.circle(p.x(), p.y(), 3.4 * u);
+      c.fill(hex(kPointPalette[colour_index++ % kPalette]), 1.0, true);
+      c.stroke(hex(kSpline), 1.0, 1.0 * u);
+    }
 }
 
 void stage_forces(Canvas& c, const Projector& Pj, const Surface& S, const Plan& P) {
@@ -909,14 +919,21 @@ void stage_update(Canvas& c, const Projector& Pj, const Surface& S, const Plan& 
     // crossing of the plane is ringed.
     const double eps = 1e-6 * world_of(s, P.opt).radius();
     for (const auto& sp : s.splines) {
-      for (Eigen::Index i = 0; i + 1 < sp.p.cols(); ++i) {
-        Vec3 a = sp.p.col(i), b = sp.p.col(i + 1);
+      // The visible part of segment i (false: none of it).
+      auto visible = [&](Eigen::Index i, Vec3& a, Vec3& b) {
+        a = sp.p.col(i), b = sp.p.col(i + 1);
         const double sa = clip.s(a), sb = clip.s(b);
-        if (sa < -eps && sb < -eps) continue;
+        if (sa < -eps && sb < -eps) return false;
         if (sa < -eps) a = a + ((sa + eps) / (sa - sb)) * (b - a);
         if (sb < -eps) b = b + ((sb + eps) / (sb - sa)) * (a - b);
-        line3(c, Pj, a, b);
-        c.stroke(hex(0xFFFFFF), 1.0, 5.5 * u);
+        return true;
+      };
+      Vec3 a, b;
+      for (Eigen::Index i = 0; i + 1 < sp.p.cols(); ++i) // the halo first, all of it
+        if (visible(i, a, b)) line3(c, Pj, a, b);
+      c.stroke(hex(0xFFFFFF), 1.0, 5.5 * u);
+      for (Eigen::Index i = 0; i + 1 < sp.p.cols(); ++i) {
+        if (!visible(i, a, b)) continue;
         line3(c, Pj, a, b);
         const double al = i < sp.alpha.size() ? sp.alpha[i] : 1.0;
         c.stroke(alpha_colour(al, P.range), 1.0, 3.5 * u);
@@ -1203,7 +1220,7 @@ void render_moments(const std::vector<Snapshot<3>>& moments, const FigureOptions
   for (int k = 0; k < n; ++k) {
     const Snap3& s = moments[k];
     const Rect r{(k % cols) * pw, header + (k / cols) * ph, pw, ph};
-    c.text(r.x + r.w / 2, r.y + 17 * pm.u, "t = " + fmt("%.3f s", s.time), 13 * pm.u, 0.5, true);
+    c.text(r.x + r.w / 2, r.y + 18 * pm.u, "t = " + fmt("%.3f s", s.time), 14 * pm.u, 0.5, true);
     const Rect pr{r.x + pm.pad, r.y + caption, r.w - 2 * pm.pad, r.h - caption};
     const Projector Pj = fit_camera(o.camera, o.world3, pr.x, pr.y, pr.w, pr.h, pm.margin);
     c.save_clip(r.x, r.y + caption, r.w, r.h - caption);
