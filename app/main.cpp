@@ -2,7 +2,8 @@
 //
 //   actspline run SCENE.json [--out DIR] [--steps N] [--set /json/pointer=value ...]
 //   actspline figure SCENE.json --stage a|b|c|d|all [--time T] [--format png|svg|pdf]
-//                   [--size WxH] [--out DIR] [--set /json/pointer=value ...]
+//                   [--size WxH] [--view AZ,EL[,persp]] [--look L] [--section X,Y,Z,NX,NY,NZ]
+//                   [--out DIR] [--set /json/pointer=value ...]
 //   actspline params            every scene parameter with default, unit and range (Markdown)
 #include "app/figure.hpp"
 #include "app/run.hpp"
@@ -23,7 +24,10 @@ namespace {
 constexpr const char* kUsage =
     "usage: actspline run SCENE.json [--out DIR] [--steps N] [--set /json/pointer=value ...]\n"
     "       actspline figure SCENE.json [--stage a|b|c|d|all] [--time T] [--format png|svg|pdf]\n"
-    "                        [--size WxH] [--out DIR] [--set /json/pointer=value ...]\n"
+    "                        [--size WxH] [--view AZ,EL[,persp|ortho]]\n"
+    "                        [--look auto|surface|see-through|section]\n"
+    "                        [--section X,Y,Z,NX,NY,NZ] [--out DIR] [--set /json/pointer=value "
+    "...]\n"
     "       actspline bench [--quick] [--only SUITE[,SUITE]] [--list] [--out DIR]\n"
     "       actspline params\n"
     "\n"
@@ -32,11 +36,15 @@ constexpr const char* kUsage =
     "        --set /splines/0/activation/alpha=0.8; --steps replaces duration / dt. It also\n"
     "        draws what the scene's outputs ask for: figures at chosen times (DIR/figures/),\n"
     "        frames every k steps (DIR/frames/, DIR/flipbook.html, a video with ffmpeg),\n"
-    "        a time-lapse (DIR/timelapse.png) and charts of the time series (DIR/charts/).\n"
-    "figure  runs a 2D scene up to time T (default: its duration) and draws the stages of\n"
+    "        a time-lapse (DIR/timelapse.png), Figure 1 (DIR/figure1.png), charts of the time\n"
+    "        series (DIR/charts/) and files for ParaView (DIR/vtk/, DIR/body.pvd).\n"
+    "figure  runs a scene up to time T (default: its duration) and draws the stages of\n"
     "        Figure 2: a binding, b spline forces, c transfer, d update, all (four panels,\n"
     "        the default); PNG by default, --size 1600x0 sets the width (0: height from\n"
     "        the body's shape); writes DIR/<scene>-<stage>.<ext> (DIR defaults to out/<scene>).\n"
+    "        3D scenes use outputs.camera and outputs.view; --view sets azimuth and elevation\n"
+    "        [deg] (and the projection), --look how the body is drawn, --section a cut plane\n"
+    "        through point X,Y,Z [m] with normal NX,NY,NZ (implies --look section).\n"
     "bench   runs the benchmark suites (run time against error, stage timing, stability,\n"
     "        savings of skipped work, ...) and writes DIR/<suite>.json, charts and\n"
     "        DIR/bench.json (DIR defaults to out/bench); --quick is a reduced sweep that\n"
@@ -171,17 +179,46 @@ int figure_command(int argc, char** argv) {
             throw Usage(cat("--size must be WxH with 64 <= W <= 20000 and H = 0 (automatic) or ",
                             "64 <= H <= 20000 (got ", v, ")"));
           req.options.width = w, req.options.height = h;
+        } else if (a == "--view") {
+          const std::string v = value("AZ,EL[,persp|ortho]");
+          double az = 0, el = 0;
+          char proj[16] = "", tail = 0;
+          const int got = std::sscanf(v.c_str(), "%lf,%lf,%15[a-z]%c", &az, &el, proj, &tail);
+          if ((got != 2 && got != 3) || !(az >= -360 && az <= 360) || !(el >= -90 && el <= 90) ||
+              (got == 3 && std::strcmp(proj, "persp") != 0 && std::strcmp(proj, "ortho") != 0))
+            throw Usage(cat("--view must be AZ,EL or AZ,EL,persp or AZ,EL,ortho in degrees with ",
+                            "-360 <= AZ <= 360 and -90 <= EL <= 90 (got ", v, ")"));
+          req.azimuth = az, req.elevation = el;
+          if (got == 3) req.projection = std::string(proj);
+        } else if (a == "--look") {
+          req.look = value("auto, surface, see-through or section");
+          render::parse_look(req.look); // throws std::invalid_argument: a usage error
+        } else if (a == "--section") {
+          const std::string v = value("X,Y,Z,NX,NY,NZ");
+          double p[6];
+          char tail = 0;
+          if (std::sscanf(v.c_str(), "%lf,%lf,%lf,%lf,%lf,%lf%c", &p[0], &p[1], &p[2], &p[3], &p[4],
+                          &p[5], &tail) != 6 ||
+              !(p[3] * p[3] + p[4] * p[4] + p[5] * p[5] > 0))
+            throw Usage(cat("--section must be X,Y,Z,NX,NY,NZ: a point of the cut plane [m] and ",
+                            "its normal (not zero) (got ", v, ")"));
+          req.section = true;
+          req.cut_point = render::Vec3(p[0], p[1], p[2]);
+          req.cut_normal = render::Vec3(p[3], p[4], p[5]);
+          if (req.look.empty()) req.look = "section";
         } else
           return false;
         return true;
       });
   int dim = 2;
   const json j = load_scene(args, dim);
-  if (dim != 2)
-    throw SceneError(args.scene_file, "/dimension", "figures are drawn for 2D scenes only (got 3)");
+  if (dim != 3 && (req.section || req.look == "section"))
+    throw Usage("--section and --look section need a 3D scene");
   req.out_dir = args.out_dir;
-  for (const auto& path : figure(build_scene<2>(j, args.scene_file), args.scene_file, req))
-    std::printf("wrote %s\n", path.c_str());
+  const std::string& file = args.scene_file;
+  const auto written = dim == 2 ? figure(build_scene<2>(j, file), file, req)
+                                : figure(build_scene<3>(j, file), file, req);
+  for (const auto& path : written) std::printf("wrote %s\n", path.c_str());
   return 0;
 }
 

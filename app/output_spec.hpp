@@ -11,6 +11,26 @@
 
 namespace actspline::app {
 
+/// The camera of the 3D figures (render::Camera as a scene gives it); 2D figures ignore it.
+struct CameraSpec {
+  double azimuth = 30;   ///< [deg] about the up axis; 0 looks from +z (up y) or from -y (up z)
+  double elevation = 20; ///< [deg] above the horizontal plane
+  double distance = 0;   ///< [m] target to eye; 0: fit the body
+  std::string projection = "ortho"; ///< ortho | persp
+  std::string up = "y";             ///< y | z
+  double fov = 30;                  ///< [deg] vertical opening angle (perspective, zoom)
+};
+
+/// How the 3D figures draw the body (render::Look and its settings).
+struct ViewSpec {
+  std::string look = "auto"; ///< auto | surface | see-through | section
+  double opacity = 0.3;      ///< see-through surface opacity
+  double feature_angle = 40; ///< [deg]
+  bool cut_point_set = false;
+  std::array<double, 3> cut_point{0, 0, 0};  ///< [m] (default: the body's centre)
+  std::array<double, 3> cut_normal{0, 0, 1}; ///< the section plane's normal
+};
+
 /// A stage figure (or the four-panel Figure 2) at chosen times: DIR/figures/.
 struct FigureOutput {
   std::string stage = "all";    ///< a|b|c|d|all (or binding, forces, transfer, update)
@@ -19,6 +39,9 @@ struct FigureOutput {
   int width = 1200, height = 0; ///< pixels (PNG) or points; height 0: from the body's shape
   /// Scene window drawn [x0, y0, x1, y1] (all zero: the whole scene), e.g. one snake of many.
   std::array<double, 4> window{0, 0, 0, 0};
+  std::string look;        ///< 3D: "" (the outputs' view) or a look of its own
+  bool own_camera = false; ///< 3D: camera replaces the outputs' camera
+  CameraSpec camera;
 };
 
 /// One image every k steps (step 0 included) into DIR/frames/, then a video and a flipbook.
@@ -30,6 +53,7 @@ struct FrameOutput {
   std::string video = "none"; ///< none | mp4 | gif (needs ffmpeg and PNG frames)
   double fps = 10;            ///< frames per second of the video and the flipbook
   bool flipbook = false;      ///< DIR/flipbook.html (needs PNG frames)
+  std::string look;           ///< 3D: "" (the outputs' view) or a look of its own
 };
 
 /// Several moments of one run overlaid, older ones fading (the paper's Figure 3).
@@ -38,6 +62,22 @@ struct TimelapseOutput {
   std::string stage = "update"; ///< update (bodies) | forces (outlines and spline forces)
   std::string format = "png";
   int width = 1200, height = 0;
+};
+
+/// The paper's Figure 1: moments of one run side by side under one camera: DIR/figure1.<ext>.
+struct Figure1Output {
+  std::vector<double> times; ///< [s]; empty: no Figure 1
+  std::string look = "see-through";
+  std::string format = "png";
+  int width = 1200, height = 0;
+};
+
+/// Files for ParaView every k steps: DIR/vtk/body_NNNNN.vtu (mesh, displacement, velocity,
+/// energy density, inverted elements), DIR/vtk/splines_NNNNN.vtp (polylines, alpha per segment,
+/// force per point), and the time series DIR/body.pvd, DIR/splines.pvd.
+struct VtkOutput {
+  int every = 0;                   ///< 0: none
+  std::string encoding = "base64"; ///< base64 (binary, inline) | ascii
 };
 
 /// Line charts of the run's time series into DIR/charts/.
@@ -57,9 +97,14 @@ struct Outputs {
   FrameOutput frames;
   TimelapseOutput timelapse;
   ChartOutput charts;
+  Figure1Output figure1;
+  VtkOutput vtk;
+  CameraSpec camera; ///< 3D: one camera for every figure, frame and time-lapse
+  ViewSpec view;     ///< 3D: how the body is drawn
   /// True when some output draws anything (otherwise a run never touches Cairo or PLplot).
   bool renders() const {
-    return !figures.empty() || frames.every > 0 || timelapse.every_s > 0 || charts.every > 0;
+    return !figures.empty() || frames.every > 0 || timelapse.every_s > 0 || charts.every > 0 ||
+           !figure1.times.empty();
   }
 };
 

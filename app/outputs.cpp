@@ -2,9 +2,11 @@
 
 #include "app/run.hpp"
 #include "app/scene_io.hpp"
+#include "app/vtk.hpp"
 #include "render/charts.hpp"
 #include "render/snapshot.hpp"
 #include "render/stages.hpp"
+#include "render/stages3d.hpp"
 
 #include <chrono>
 #include <cmath>
@@ -52,22 +54,23 @@ double mean(const std::vector<double>& v) {
   return v.empty() ? 0.0 : s / double(v.size());
 }
 
-// Everything a stored snapshot shares with the first one (topology, rest shape, binding) is
-// dropped while it waits, and put back before it is drawn.
-void strip(Snapshot<2>& s) {
-  s.X0.resize(2, 0);
-  s.T.resize(3, 0);
+// Everything a stored snapshot shares with the first one (topology, rest shape, binding, bone
+// regions) is dropped while it waits, and put back before it is drawn.
+template <int D> void strip(Snapshot<D>& s) {
+  s.X0.resize(D, 0);
+  s.T.resize(D + 1, 0);
   s.boundary.clear();
   for (auto& sp : s.splines) {
-    sp.p0.resize(2, 0);
+    sp.p0.resize(D, 0);
     sp.element.clear();
-    sp.W = RowOperator<2>{};
+    sp.W = RowOperator<D>{};
     sp.control.clear();
   }
+  for (auto& b : s.bones) b.vertices.clear(), b.facets.clear();
 }
 
-Snapshot<2> restored(const Snapshot<2>& s, const Snapshot<2>& base) {
-  Snapshot<2> r = s;
+template <int D> Snapshot<D> restored(const Snapshot<D>& s, const Snapshot<D>& base) {
+  Snapshot<D> r = s;
   r.X0 = base.X0, r.T = base.T, r.boundary = base.boundary;
   for (size_t i = 0; i < r.splines.size() && i < base.splines.size(); ++i) {
     r.splines[i].p0 = base.splines[i].p0;
@@ -75,14 +78,45 @@ Snapshot<2> restored(const Snapshot<2>& s, const Snapshot<2>& base) {
     r.splines[i].W = base.splines[i].W;
     r.splines[i].control = base.splines[i].control;
   }
+  for (size_t i = 0; i < r.bones.size() && i < base.bones.size(); ++i)
+    r.bones[i].vertices = base.bones[i].vertices, r.bones[i].facets = base.bones[i].facets;
   return r;
 }
 
-render::FigureOptions figure_options(const std::string& format, int width, int height) {
-  render::FigureOptions o;
+// Keeps a snapshot for later drawing: the first complete, later ones stripped.
+template <int D> void keep(std::vector<Snapshot<D>>& list, const Snapshot<D>& s) {
+  Snapshot<D> k = s;
+  if (!list.empty()) strip(k);
+  list.push_back(std::move(k));
+}
+
+template <int D> std::vector<Snapshot<D>> restored_all(const std::vector<Snapshot<D>>& list) {
+  std::vector<Snapshot<D>> out;
+  for (size_t i = 0; i < list.size(); ++i)
+    out.push_back(i == 0 ? list[0] : restored(list[i], list[0]));
+  return out;
+}
+
+render::FigureOptions sized(render::FigureOptions o, const std::string& format, int width,
+                            int height) {
   o.format = render::parse_format(format);
   o.width = width, o.height = height;
   return o;
+}
+
+// One camera for a whole animation: the box of every stored frame (the first holds the rest
+// shape) is the box every frame fits.
+void share_box(const std::vector<Snapshot<2>>& frames, render::FigureOptions& opt) {
+  std::array<double, 4> box = render::world_bounds(frames.front());
+  for (const auto& f : frames) { // stripped frames: their current shape and splines
+    const auto b = render::world_bounds(f);
+    box = {std::min(box[0], b[0]), std::min(box[1], b[1]), std::max(box[2], b[2]),
+           std::max(box[3], b[3])};
+  }
+  opt.world = box;
+}
+void share_box(const std::vector<Snapshot<3>>& frames, render::FigureOptions& opt) {
+  for (const auto& f : frames) opt.world3.add(render::world_bounds(f));
 }
 
 } // namespace
@@ -204,36 +238,54 @@ bool have_ffmpeg() {
   return std::system("command -v ffmpeg >/dev/null 2>&1") == 0;
 }
 
+render::FigureOptions view_options(const Outputs& o, const std::string& look,
+                                   const CameraSpec& camera) {
+  render::FigureOptions opt;
+  opt.camera.azimuth = camera.azimuth, opt.camera.elevation = camera.elevation;
+  opt.camera.distance = camera.distance, opt.camera.fov = camera.fov;
+  opt.camera.projection = render::parse_projection(camera.projection);
+  opt.camera.up = camera.up == "z" ? 'z' : 'y';
+  opt.look = render::parse_look(look.empty() ? o.view.look : look);
+  opt.opacity = o.view.opacity;
+  opt.feature_angle = o.view.feature_angle;
+  opt.cut_point_set = o.view.cut_point_set;
+  opt.cut_point = render::Vec3(o.view.cut_point[0], o.view.cut_point[1], o.view.cut_point[2]);
+  opt.cut_normal = render::Vec3(o.view.cut_normal[0], o.view.cut_normal[1], o.view.cut_normal[2]);
+  return opt;
+}
+
 template <int D> struct OutputRenderer<D>::State {
   struct Due {
     int figure;
     double time;
   };
   std::multimap<long, Due> figures_due; // step -> figure and the time it asked for
-  long tl_every = 0;                    // time-lapse: steps between moments
-  std::vector<Snapshot<2>> frames, moments;
-  Snapshot<2> base; // the first snapshot, complete
-  bool have_base = false;
+  std::multimap<long, double> figure1_due;
+  long tl_every = 0; // time-lapse: steps between moments
+  std::vector<Snapshot<D>> frames, moments, figure1;
   std::vector<double> frame_ms, figure_ms, chart_ms;
   std::vector<json> samples; // charts: metrics every k steps
   long last_sample = -1, last_moment = -1;
   json written = json::array();
   json not_reached = json::array();
+  std::unique_ptr<VtkSeries<D>> vtk;
 };
 
 template <int D>
 OutputRenderer<D>::OutputRenderer(const LoadedScene<D>& scene, const std::string& file,
                                   const std::string& out_dir)
     : scene_(scene), file_(file), dir_(out_dir.empty() ? "." : out_dir) {
-  active_ = scene.outputs.renders();
+  const Outputs& o = scene.outputs;
+  active_ = o.renders() || o.vtk.every > 0;
   if (!active_) return;
   st_ = std::make_unique<State>();
-  const Outputs& o = scene.outputs;
   for (int f = 0; f < int(o.figures.size()); ++f)
     for (double t : o.figures[f].times)
       st_->figures_due.insert({std::lround(t / scene.spec.dt), {f, t}});
+  for (double t : o.figure1.times) st_->figure1_due.insert({std::lround(t / scene.spec.dt), t});
   if (o.timelapse.every_s > 0)
     st_->tl_every = std::max(1L, std::lround(o.timelapse.every_s / scene.spec.dt));
+  if (o.vtk.every > 0) st_->vtk = std::make_unique<VtkSeries<D>>(o.vtk, dir_);
 }
 
 template <int D> OutputRenderer<D>::~OutputRenderer() = default;
@@ -244,45 +296,48 @@ template <int D> void OutputRenderer<D>::observe(const Simulation<D>& sim) {
   const Outputs& o = scene_.outputs;
   const long step = sim.steps();
   State& st = *st_;
-  if constexpr (D == 2) {
-    const bool figure = st.figures_due.count(step) > 0;
-    const bool frame = o.frames.every > 0 && step % o.frames.every == 0;
-    const bool moment = st.tl_every > 0 && step % st.tl_every == 0;
-    if (figure || frame || moment || !st.have_base) {
-      const auto ts = Clock::now();
-      Snapshot<2> s = snapshot(sim, scene_.name);
-      const double snap_ms = ms_since(ts);
-      if (!st.have_base) st.base = s, st.have_base = true;
-      auto range = st.figures_due.equal_range(step);
-      for (auto it = range.first; it != range.second; ++it) {
-        const auto tf = Clock::now();
-        const FigureOutput& fo = o.figures[it->second.figure];
-        const render::Stage stage = render::parse_stage(fo.stage);
-        auto opt = figure_options(fo.format, fo.width, fo.height);
-        opt.world = fo.window;
-        const std::string name =
-            scene_.name + "-" +
-            (stage == render::Stage::All ? "fig2" : render::stage_letter(stage)) + "-t" +
-            fmt("%.3f", it->second.time) + "s" + render::extension(opt.format);
-        write_file_atomically(dir_ + "/figures/" + name, [&](const std::string& tmp) {
-          render::render_figure(s, stage, opt, tmp);
-        });
-        st.written.push_back("figures/" + name);
-        st.figure_ms.push_back(snap_ms + ms_since(tf));
-      }
-      if (frame) {
-        Snapshot<2> f = s;
-        if (!st.frames.empty()) strip(f);
-        st.frames.push_back(std::move(f));
-        st.frame_ms.push_back(snap_ms);
-      }
-      if (moment) {
-        Snapshot<2> m = s;
-        if (!st.moments.empty()) strip(m);
-        st.moments.push_back(std::move(m));
-        st.last_moment = step;
-      }
+  const bool figure = st.figures_due.count(step) > 0;
+  const bool frame = o.frames.every > 0 && step % o.frames.every == 0;
+  const bool moment = st.tl_every > 0 && step % st.tl_every == 0;
+  const bool fig1 = st.figure1_due.count(step) > 0;
+  const bool vtk = st.vtk && step % o.vtk.every == 0;
+  if (figure || frame || moment || fig1 || vtk) {
+    const auto ts = Clock::now();
+    const Snapshot<D> s = snapshot(sim, scene_.name);
+    const double snap_ms = ms_since(ts);
+    auto range = st.figures_due.equal_range(step);
+    for (auto it = range.first; it != range.second; ++it) {
+      const auto tf = Clock::now();
+      const FigureOutput& fo = o.figures[it->second.figure];
+      const render::Stage stage = render::parse_stage(fo.stage);
+      auto opt = sized(view_options(o, fo.look, fo.own_camera ? fo.camera : o.camera), fo.format,
+                       fo.width, fo.height);
+      opt.world = fo.window;
+      // A 3D figure with a look or camera of its own says so in its name, so that two figures
+      // of one stage and time do not overwrite each other.
+      std::string view;
+      if (D == 3 && !fo.look.empty()) view += "-" + fo.look;
+      if (D == 3 && fo.own_camera)
+        view += "-az" + fmt("%g", fo.camera.azimuth) + "el" + fmt("%g", fo.camera.elevation);
+      const std::string name =
+          scene_.name + "-" + (stage == render::Stage::All ? "fig2" : render::stage_letter(stage)) +
+          view + "-t" + fmt("%.3f", it->second.time) + "s" + render::extension(opt.format);
+      write_file_atomically(dir_ + "/figures/" + name, [&](const std::string& tmp) {
+        render::render_figure(s, stage, opt, tmp);
+      });
+      st.written.push_back("figures/" + name);
+      st.figure_ms.push_back(snap_ms + ms_since(tf));
     }
+    if (frame) {
+      keep(st.frames, s);
+      st.frame_ms.push_back(snap_ms);
+    }
+    if (moment) {
+      keep(st.moments, s);
+      st.last_moment = step;
+    }
+    if (fig1 && (st.figure1.empty() || st.figure1.back().steps != step)) keep(st.figure1, s);
+    if (vtk) st.vtk->write(s, sim.v());
   }
   if (o.charts.every > 0 && step % o.charts.every == 0) {
     st.samples.push_back(metrics(sim));
@@ -291,17 +346,224 @@ template <int D> void OutputRenderer<D>::observe(const Simulation<D>& sim) {
   loop_s_ += std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
-template <int D>
-void OutputRenderer<D>::finish(const Simulation<D>& sim, json& report, json& skipped) {
-  if (!active_) {
-    skipped.push_back({{"stage", "rendering"},
-                       {"why", "no figure outputs requested (outputs.figures, frames, timelapse, "
-                               "charts): Cairo and PLplot never ran"}});
-    return;
-  }
-  const auto t_finish = Clock::now();
+template <int D> void OutputRenderer<D>::finish_frames(json& r, json& ms, json& skipped) {
   const Outputs& o = scene_.outputs;
   State& st = *st_;
+  if (st.frames.empty()) return;
+  const std::string ext = render::extension(render::parse_format(o.frames.format));
+  fs::create_directories(dir_ + "/frames");
+  for (const auto& e : fs::directory_iterator(dir_ + "/frames")) // stale frames of an older run
+    if (e.path().filename().string().rfind("frame_", 0) == 0) fs::remove(e.path());
+  // One camera (the box of every frame), one size and one energy colour scale for all frames.
+  auto opt = sized(view_options(o, o.frames.look, o.camera), o.frames.format, o.frames.width,
+                   o.frames.height);
+  share_box(st.frames, opt);
+  for (const auto& f : st.frames)
+    if (f.energy_density.size() > 0)
+      opt.energy_max = std::max(opt.energy_max, f.energy_density.maxCoeff());
+  const render::Stage stage = render::parse_stage(o.frames.stage);
+  opt.height = render::figure_size(st.frames.front(), stage, opt).second;
+  std::vector<std::string> pngs;
+  std::vector<double> times;
+  for (size_t i = 0; i < st.frames.size(); ++i) {
+    const auto tf = Clock::now();
+    char name[32];
+    std::snprintf(name, sizeof name, "frame_%05zu", i);
+    const std::string path = dir_ + "/frames/" + name + ext;
+    const Snapshot<D> s = i == 0 ? st.frames[0] : restored(st.frames[i], st.frames[0]);
+    write_file_atomically(
+        path, [&](const std::string& tmp) { render::render_figure(s, stage, opt, tmp); });
+    st.frame_ms[i] += ms_since(tf);
+    pngs.push_back(path);
+    times.push_back(s.time);
+  }
+  r["frames"] = {{"count", st.frames.size()},
+                 {"every", o.frames.every},
+                 {"stage", o.frames.stage},
+                 {"size", {opt.width, opt.height}},
+                 {"files", "frames/frame_00000" + ext + " ... frames/" +
+                               fs::path(pngs.back()).filename().string()}};
+  st.written.push_back("frames/ (" + std::to_string(pngs.size()) + " files)");
+  ms["frame"] = mean(st.frame_ms);
+  st.frames.clear();
+  if (o.frames.flipbook) {
+    const auto tb = Clock::now();
+    write_atomically(dir_ + "/flipbook.html",
+                     flipbook_html(scene_.name + ": " + render::stage_title(stage) + ", " +
+                                       std::to_string(pngs.size()) + " frames",
+                                   pngs, times, o.frames.fps));
+    st.written.push_back("flipbook.html");
+    ms["flipbook"] = ms_since(tb);
+  }
+  if (o.frames.video == "none") return;
+  if (!have_ffmpeg()) {
+    r["video"] = "not made: ffmpeg is not installed";
+    skipped.push_back({{"stage", "video"},
+                       {"why", "ffmpeg is not installed (command -v ffmpeg finds nothing): "
+                               "no " +
+                                   o.frames.video + "; the frames and the flipbook are there"}});
+    return;
+  }
+  const auto tv = Clock::now();
+  const std::string out = dir_ + "/animation." + o.frames.video;
+  const std::string filter = o.frames.video == "gif"
+                                 ? "split[a][b];[a]palettegen[p];[b][p]paletteuse"
+                                 : "pad=ceil(iw/2)*2:ceil(ih/2)*2";
+  write_file_atomically(out, [&](const std::string& tmp) {
+    const std::string cmd =
+        "ffmpeg -nostdin -y -loglevel error -framerate " + fmt("%g", o.frames.fps) + " -i " +
+        shell_quote(dir_ + "/frames/frame_%05d.png") + " -vf " + shell_quote(filter) +
+        (o.frames.video == "mp4" ? " -c:v libx264 -pix_fmt yuv420p" : "") + " " + shell_quote(tmp);
+    if (std::system(cmd.c_str()) != 0)
+      throw std::runtime_error(out + ": ffmpeg failed (" + cmd + ")");
+  });
+  st.written.push_back("animation." + o.frames.video);
+  r["video"] = "animation." + o.frames.video;
+  ms["video"] = ms_since(tv);
+}
+
+template <int D>
+void OutputRenderer<D>::finish_timelapse(const Simulation<D>& sim, json& r, json& ms) {
+  const Outputs& o = scene_.outputs;
+  State& st = *st_;
+  if (st.tl_every <= 0) return;
+  // The moments every every_s, and the end of the run.
+  const auto tt = Clock::now();
+  if (st.last_moment != sim.steps()) keep(st.moments, snapshot(sim, scene_.name));
+  const auto opt = sized(view_options(o, "", o.camera), o.timelapse.format, o.timelapse.width,
+                         o.timelapse.height);
+  const std::string name = "timelapse" + std::string(render::extension(opt.format));
+  const std::vector<Snapshot<D>> moments = restored_all(st.moments);
+  write_file_atomically(dir_ + "/" + name, [&](const std::string& tmp) {
+    render::render_timelapse(moments, render::parse_stage(o.timelapse.stage), opt, tmp);
+  });
+  st.written.push_back(name);
+  r["timelapse"] = {{"moments", st.moments.size()}, {"every_s", o.timelapse.every_s}};
+  st.moments.clear();
+  ms["timelapse"] = ms_since(tt);
+}
+
+template <int D> void OutputRenderer<D>::finish_figure1(json& r, json& ms, json& skipped) {
+  const Outputs& o = scene_.outputs;
+  State& st = *st_;
+  if (o.figure1.times.empty()) return;
+  json missing = json::array();
+  for (const auto& [step, t] : st.figure1_due)
+    if (step > scene_steps_) missing.push_back(t);
+  if (!missing.empty())
+    skipped.push_back({{"stage", "figure1"},
+                       {"why", "the run ended before some of Figure 1's times: " + missing.dump() +
+                                   " (drawn without them)"}});
+  if (st.figure1.empty()) return;
+  const auto t1 = Clock::now();
+  const auto opt = sized(view_options(o, o.figure1.look, o.camera), o.figure1.format,
+                         o.figure1.width, o.figure1.height);
+  const std::string name = "figure1" + std::string(render::extension(opt.format));
+  const std::vector<Snapshot<D>> moments = restored_all(st.figure1);
+  write_file_atomically(dir_ + "/" + name,
+                        [&](const std::string& tmp) { render::render_moments(moments, opt, tmp); });
+  st.written.push_back(name);
+  json times = json::array();
+  for (const auto& m : moments) times.push_back(m.time);
+  r["figure1"] = {{"moments", times}};
+  st.figure1.clear();
+  ms["figure1"] = ms_since(t1);
+}
+
+template <int D>
+void OutputRenderer<D>::finish_charts(const Simulation<D>& sim, json& r, json& ms, json& skipped) {
+  const Outputs& o = scene_.outputs;
+  State& st = *st_;
+  if (o.charts.every <= 0) return;
+  // Charts of the time series (every k steps, and the last step).
+  if (st.last_sample != sim.steps()) st.samples.push_back(metrics(sim));
+  render::ChartOptions co;
+  co.width = o.charts.width, co.height = o.charts.height;
+  co.format = render::parse_format(o.charts.format);
+  co.x_label = "time t [s]";
+  const std::string ext = render::extension(co.format);
+  std::vector<double> t;
+  for (const auto& m : st.samples) t.push_back(m["time"]);
+  auto series = [&](auto get) {
+    std::vector<double> y;
+    for (const auto& m : st.samples) y.push_back(get(m));
+    return y;
+  };
+  auto chart = [&](const std::string& name, const std::vector<render::Line>& lines) {
+    const auto tc = Clock::now();
+    write_file_atomically(dir_ + "/charts/" + name + ext,
+                          [&](const std::string& tmp) { render::render_chart(lines, co, tmp); });
+    st.written.push_back("charts/" + name + ext);
+    st.chart_ms.push_back(ms_since(tc));
+  };
+  const int n_splines = int(sim.splines().size());
+  if (o.charts.lengths && n_splines > 0) {
+    std::vector<render::Line> lines;
+    for (int s = 0; s < n_splines; ++s) {
+      const std::string name = sim.splines()[s].name;
+      const unsigned c = render::chart_colour(s);
+      lines.push_back({name + ": whole spline", t, series([&](const json& m) {
+                         return m["splines"][s]["strain"].get<double>();
+                       }),
+                       c, false, false, true});
+      lines.push_back({name + ": middle half", t, series([&](const json& m) {
+                         return m["splines"][s]["middle_half_strain"].get<double>();
+                       }),
+                       c, true, false, true});
+    }
+    co.title = scene_.name + ": spline strain (length / rest length - 1)";
+    co.y_label = "strain";
+    co.log_y = false;
+    chart("lengths", lines);
+  }
+  if (o.charts.energies) {
+    co.title = scene_.name + ": energies";
+    co.y_label = "energy [J]";
+    co.log_y = false;
+    chart("energies",
+          {{"kinetic", t, series([](const json& m) { return m["kinetic_energy"].get<double>(); })},
+           {"elastic", t, series([](const json& m) { return m["elastic_energy"].get<double>(); })},
+           {"spline", t, series([](const json& m) { return m["spline_energy"].get<double>(); })}});
+  }
+  if (o.charts.momentum) {
+    auto norm = [](const json& v) {
+      if (v.is_number()) return std::abs(v.get<double>());
+      double s = 0;
+      for (const auto& x : v) s += x.get<double>() * x.get<double>();
+      return std::sqrt(s);
+    };
+    co.title = scene_.name + ": total momentum (log scale; zeros left out)";
+    co.y_label = "|P| [kg m/s], |L| [kg m^2/s]";
+    co.log_y = true;
+    const auto P = series([&](const json& m) { return norm(m["linear_momentum"]); });
+    const auto L = series([&](const json& m) { return norm(m["angular_momentum"]); });
+    bool any = false;
+    for (size_t i = 0; i < P.size(); ++i) any = any || P[i] > 0 || L[i] > 0;
+    if (any)
+      chart("momentum", {{"|linear momentum|", t, P}, {"|angular momentum|", t, L}});
+    else
+      skipped.push_back({{"stage", "charts/momentum"},
+                         {"why", "the momentum is exactly zero at every sample: nothing to draw "
+                                 "on a log scale"}});
+  }
+  r["charts"] = {{"samples", st.samples.size()}, {"every", o.charts.every}};
+  ms["chart"] = mean(st.chart_ms);
+  st.samples.clear();
+}
+
+template <int D>
+void OutputRenderer<D>::finish(const Simulation<D>& sim, json& report, json& skipped) {
+  const Outputs& o = scene_.outputs;
+  if (!o.renders())
+    skipped.push_back({{"stage", "rendering"},
+                       {"why", "no figure outputs requested (outputs.figures, frames, timelapse, "
+                               "figure1, charts): Cairo and PLplot never ran"}});
+  if (!active_) return;
+  State& st = *st_;
+  if (st.vtk) report["vtk"] = st.vtk->finish();
+  if (!o.renders()) return;
+  const auto t_finish = Clock::now();
+  scene_steps_ = sim.steps();
   json r;
   json ms;
   for (auto it = st.figures_due.upper_bound(sim.steps()); it != st.figures_due.end(); ++it)
@@ -310,186 +572,10 @@ void OutputRenderer<D>::finish(const Simulation<D>& sim, json& report, json& ski
     skipped.push_back({{"stage", "figures"},
                        {"why", "the run ended (step " + std::to_string(sim.steps()) +
                                    ") before some figure times: " + st.not_reached.dump()}});
-
-  if constexpr (D == 2) {
-    // Frames: drawn now, all with one camera (the union of every frame's box) and one size.
-    if (!st.frames.empty()) {
-      const std::string ext = render::extension(render::parse_format(o.frames.format));
-      fs::create_directories(dir_ + "/frames");
-      for (const auto& e : fs::directory_iterator(dir_ + "/frames")) // stale frames of an older run
-        if (e.path().filename().string().rfind("frame_", 0) == 0) fs::remove(e.path());
-      auto opt = figure_options(o.frames.format, o.frames.width, o.frames.height);
-      std::array<double, 4> box = render::world_bounds(st.frames.front());
-      for (const auto& f : st.frames) { // stripped frames: their current shape and splines
-        const auto b = render::world_bounds(f);
-        box = {std::min(box[0], b[0]), std::min(box[1], b[1]), std::max(box[2], b[2]),
-               std::max(box[3], b[3])};
-      }
-      opt.world = box;
-      for (const auto& f : st.frames) // one energy colour scale for the whole animation
-        if (f.energy_density.size() > 0)
-          opt.energy_max = std::max(opt.energy_max, f.energy_density.maxCoeff());
-      const render::Stage stage = render::parse_stage(o.frames.stage);
-      opt.height = render::figure_size(st.frames.front(), stage, opt).second;
-      std::vector<std::string> pngs;
-      std::vector<double> times;
-      for (size_t i = 0; i < st.frames.size(); ++i) {
-        const auto tf = Clock::now();
-        char name[32];
-        std::snprintf(name, sizeof name, "frame_%05zu", i);
-        const std::string path = dir_ + "/frames/" + name + ext;
-        const Snapshot<2> s = i == 0 ? st.frames[0] : restored(st.frames[i], st.base);
-        write_file_atomically(
-            path, [&](const std::string& tmp) { render::render_figure(s, stage, opt, tmp); });
-        st.frame_ms[i] += ms_since(tf);
-        pngs.push_back(path);
-        times.push_back(s.time);
-      }
-      r["frames"] = {{"count", st.frames.size()},
-                     {"every", o.frames.every},
-                     {"stage", o.frames.stage},
-                     {"size", {opt.width, opt.height}},
-                     {"files", "frames/frame_00000" + ext + " ... frames/" +
-                                   fs::path(pngs.back()).filename().string()}};
-      st.written.push_back("frames/ (" + std::to_string(pngs.size()) + " files)");
-      ms["frame"] = mean(st.frame_ms);
-      st.frames.clear();
-      if (o.frames.flipbook) {
-        const auto tb = Clock::now();
-        write_atomically(dir_ + "/flipbook.html",
-                         flipbook_html(scene_.name + ": " + render::stage_title(stage) + ", " +
-                                           std::to_string(pngs.size()) + " frames",
-                                       pngs, times, o.frames.fps));
-        st.written.push_back("flipbook.html");
-        ms["flipbook"] = ms_since(tb);
-      }
-      if (o.frames.video != "none") {
-        if (!have_ffmpeg()) {
-          r["video"] = "not made: ffmpeg is not installed";
-          skipped.push_back(
-              {{"stage", "video"},
-               {"why", "ffmpeg is not installed (command -v ffmpeg finds nothing): "
-                       "no " +
-                           o.frames.video + "; the frames and the flipbook are there"}});
-        } else {
-          const auto tv = Clock::now();
-          const std::string out = dir_ + "/animation." + o.frames.video;
-          const std::string filter = o.frames.video == "gif"
-                                         ? "split[a][b];[a]palettegen[p];[b][p]paletteuse"
-                                         : "pad=ceil(iw/2)*2:ceil(ih/2)*2";
-          write_file_atomically(out, [&](const std::string& tmp) {
-            const std::string cmd =
-                "ffmpeg -nostdin -y -loglevel error -framerate " + fmt("%g", o.frames.fps) +
-                " -i " + shell_quote(dir_ + "/frames/frame_%05d.png") + " -vf " +
-                shell_quote(filter) +
-                (o.frames.video == "mp4" ? " -c:v libx264 -pix_fmt yuv420p" : "") + " " +
-                shell_quote(tmp);
-            if (std::system(cmd.c_str()) != 0)
-              throw std::runtime_error(out + ": ffmpeg failed (" + cmd + ")");
-          });
-          st.written.push_back("animation." + o.frames.video);
-          r["video"] = "animation." + o.frames.video;
-          ms["video"] = ms_since(tv);
-        }
-      }
-    }
-    // Time-lapse: the moments every every_s, and the end of the run.
-    if (st.tl_every > 0) {
-      const auto tt = Clock::now();
-      if (st.last_moment != sim.steps()) {
-        Snapshot<2> s = snapshot(sim, scene_.name);
-        if (!st.moments.empty()) strip(s);
-        st.moments.push_back(std::move(s));
-      }
-      const auto opt = figure_options(o.timelapse.format, o.timelapse.width, o.timelapse.height);
-      const std::string name = "timelapse" + std::string(render::extension(opt.format));
-      write_file_atomically(dir_ + "/" + name, [&](const std::string& tmp) {
-        render::render_timelapse(st.moments, render::parse_stage(o.timelapse.stage), opt, tmp);
-      });
-      st.written.push_back(name);
-      r["timelapse"] = {{"moments", st.moments.size()}, {"every_s", o.timelapse.every_s}};
-      st.moments.clear();
-      ms["timelapse"] = ms_since(tt);
-    }
-  }
-
-  // Charts of the time series (every k steps, and the last step).
-  if (o.charts.every > 0) {
-    if (st.last_sample != sim.steps()) st.samples.push_back(metrics(sim));
-    render::ChartOptions co;
-    co.width = o.charts.width, co.height = o.charts.height;
-    co.format = render::parse_format(o.charts.format);
-    co.x_label = "time t [s]";
-    const std::string ext = render::extension(co.format);
-    std::vector<double> t;
-    for (const auto& m : st.samples) t.push_back(m["time"]);
-    auto series = [&](auto get) {
-      std::vector<double> y;
-      for (const auto& m : st.samples) y.push_back(get(m));
-      return y;
-    };
-    auto chart = [&](const std::string& name, const std::vector<render::Line>& lines) {
-      const auto tc = Clock::now();
-      write_file_atomically(dir_ + "/charts/" + name + ext,
-                            [&](const std::string& tmp) { render::render_chart(lines, co, tmp); });
-      st.written.push_back("charts/" + name + ext);
-      st.chart_ms.push_back(ms_since(tc));
-    };
-    const int n_splines = int(sim.splines().size());
-    if (o.charts.lengths && n_splines > 0) {
-      std::vector<render::Line> lines;
-      for (int s = 0; s < n_splines; ++s) {
-        const std::string name = sim.splines()[s].name;
-        const unsigned c = render::chart_colour(s);
-        lines.push_back({name + ": whole spline", t, series([&](const json& m) {
-                           return m["splines"][s]["strain"].get<double>();
-                         }),
-                         c, false, false, true});
-        lines.push_back({name + ": middle half", t, series([&](const json& m) {
-                           return m["splines"][s]["middle_half_strain"].get<double>();
-                         }),
-                         c, true, false, true});
-      }
-      co.title = scene_.name + ": spline strain (length / rest length - 1)";
-      co.y_label = "strain";
-      co.log_y = false;
-      chart("lengths", lines);
-    }
-    if (o.charts.energies) {
-      co.title = scene_.name + ": energies";
-      co.y_label = "energy [J]";
-      co.log_y = false;
-      chart(
-          "energies",
-          {{"kinetic", t, series([](const json& m) { return m["kinetic_energy"].get<double>(); })},
-           {"elastic", t, series([](const json& m) { return m["elastic_energy"].get<double>(); })},
-           {"spline", t, series([](const json& m) { return m["spline_energy"].get<double>(); })}});
-    }
-    if (o.charts.momentum) {
-      auto norm = [](const json& v) {
-        if (v.is_number()) return std::abs(v.get<double>());
-        double s = 0;
-        for (const auto& x : v) s += x.get<double>() * x.get<double>();
-        return std::sqrt(s);
-      };
-      co.title = scene_.name + ": total momentum (log scale; zeros left out)";
-      co.y_label = "|P| [kg m/s], |L| [kg m^2/s]";
-      co.log_y = true;
-      const auto P = series([&](const json& m) { return norm(m["linear_momentum"]); });
-      const auto L = series([&](const json& m) { return norm(m["angular_momentum"]); });
-      bool any = false;
-      for (size_t i = 0; i < P.size(); ++i) any = any || P[i] > 0 || L[i] > 0;
-      if (any)
-        chart("momentum", {{"|linear momentum|", t, P}, {"|angular momentum|", t, L}});
-      else
-        skipped.push_back({{"stage", "charts/momentum"},
-                           {"why", "the momentum is exactly zero at every sample: nothing to draw "
-                                   "on a log scale"}});
-    }
-    r["charts"] = {{"samples", st.samples.size()}, {"every", o.charts.every}};
-    ms["chart"] = mean(st.chart_ms);
-    st.samples.clear();
-  }
+  finish_frames(r, ms, skipped);
+  finish_timelapse(sim, r, ms);
+  finish_figure1(r, ms, skipped);
+  finish_charts(sim, r, ms, skipped);
   if (!st.figure_ms.empty()) ms["figure"] = mean(st.figure_ms);
   r["written"] = st.written;
   r["render_ms"] = ms; // per frame / figure / chart (mean); time-lapse, flipbook, video: total

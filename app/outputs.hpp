@@ -5,6 +5,7 @@
 
 #include "app/output_spec.hpp"
 #include "app/schema.hpp"
+#include "render/stages.hpp"
 
 #include <functional>
 #include <map>
@@ -13,6 +14,12 @@
 #include <vector>
 
 namespace actspline::app {
+
+/// The render options of a scene's 3D view: its camera (`camera`, a figure's own or the outputs'),
+/// the look (`look`, "" for the outputs' view/look) and the view's opacity, feature angle and
+/// section plane. Format and size are left at their defaults.
+render::FigureOptions view_options(const Outputs& o, const std::string& look,
+                                   const CameraSpec& camera);
 
 /// Writes a binary file atomically: `write(tmp)` writes a temporary file in the same directory
 /// (with the same extension), which is then renamed to `path`. On an exception the temporary is
@@ -50,11 +57,16 @@ public:
   void finish(const Simulation<D>& sim, json& report, json& skipped);
 
 private:
+  void finish_frames(json& r, json& ms, json& skipped);
+  void finish_timelapse(const Simulation<D>& sim, json& r, json& ms);
+  void finish_figure1(json& r, json& ms, json& skipped);
+  void finish_charts(const Simulation<D>& sim, json& r, json& ms, json& skipped);
   struct State;
   const LoadedScene<D>& scene_;
   std::string file_, dir_;
   bool active_ = false;
   double loop_s_ = 0;
+  long scene_steps_ = 0; // steps the run made (set by finish)
   std::unique_ptr<State> st_;
 };
 

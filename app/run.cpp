@@ -86,6 +86,8 @@ template <int D> json state(const Simulation<D>& sim) {
   s["steps"] = sim.steps();
   s["positions"] = columns(sim.x());
   s["velocities"] = columns(sim.v());
+  s["rest_positions"] = columns(sim.mesh().rest());
+  s["elements"] = columns(sim.mesh().elements()); // D+1 vertex indices each
   json sp = json::array();
   for (int i = 0; i < int(sim.splines().size()); ++i)
     sp.push_back({{"name", sim.splines()[i].name}, {"points", columns(sim.spline_points(i))}});

@@ -345,43 +345,89 @@ void read_size(const json& o, const std::string& file, const std::string& ptr, b
   width = w, height = h;
 }
 
+// A camera object (resolved): every field present for the outputs' camera; a figure's own
+// camera takes the missing ones from `base`.
+CameraSpec read_camera(const json& c, const CameraSpec& base) {
+  CameraSpec cam = base;
+  if (c.contains("azimuth")) cam.azimuth = c["azimuth"];
+  if (c.contains("elevation")) cam.elevation = c["elevation"];
+  if (c.contains("distance")) cam.distance = c["distance"];
+  if (c.contains("projection")) cam.projection = c["projection"];
+  if (c.contains("up")) cam.up = c["up"];
+  if (c.contains("fov")) cam.fov = c["fov"];
+  return cam;
+}
+
+// Moments given as one time or a list, each <= the scene's duration.
+std::vector<double> read_times(const json& f, const std::string& ptr, double duration, double dt,
+                               const std::string& file) {
+  std::vector<double> out;
+  const Eigen::VectorXd t = numbers(f["times"]);
+  for (Eigen::Index k = 0; k < t.size(); ++k) {
+    if (t[k] > duration + 0.5 * dt)
+      throw SceneError(
+          file, ptr + "/times" + (f["times"].is_array() ? "/" + std::to_string(k) : ""),
+          "must be <= the scene's duration " + g(duration) + " s (got " + g(t[k]) + ")");
+    out.push_back(t[k]);
+  }
+  return out;
+}
+
 template <int D> void read_outputs(const json& o, LoadedScene<D>& sc, const std::string& file) {
   Outputs& out = sc.outputs;
   out.state = o["state"];
   out.series_every = o["series_every"];
   const std::string base = "/outputs";
-  auto flat_only = [&](const char* key) {
-    (void)key;
-    if constexpr (D != 2)
-      throw SceneError(file, base + "/" + key,
-                       "figures, frames and time-lapses are drawn for 2D scenes only (charts work "
-                       "in 3D too)");
-  };
+  out.camera = read_camera(o["camera"], CameraSpec{});
+  {
+    const json& v = o["view"];
+    ViewSpec& view = out.view;
+    view.look = v["look"], view.opacity = v["opacity"], view.feature_angle = v["feature_angle"];
+    if (v.contains("section")) {
+      const std::string ptr = base + "/view/section";
+      if constexpr (D != 3)
+        throw SceneError(file, ptr, "a section view needs a 3D scene (this one is 2D)");
+      const json& sec = v["section"];
+      if (sec.contains("point")) {
+        view.cut_point_set = true;
+        for (int k = 0; k < 3; ++k) view.cut_point[k] = sec["point"][k];
+      }
+      if (sec.contains("normal")) {
+        double n2 = 0;
+        for (int k = 0; k < 3; ++k)
+          view.cut_normal[k] = sec["normal"][k], n2 += std::pow(sec["normal"][k].get<double>(), 2);
+        if (!(n2 > 0)) throw SceneError(file, ptr + "/normal", "must not be zero (any length > 0)");
+      }
+    }
+    if constexpr (D != 3)
+      if (view.look == "section")
+        throw SceneError(file, base + "/view/look", "section needs a 3D scene (this one is 2D)");
+  }
   for (size_t i = 0; i < o["figures"].size(); ++i) {
-    flat_only("figures");
     const json& f = o["figures"][i];
     const std::string ptr = base + "/figures/" + std::to_string(i);
     FigureOutput fo;
     fo.stage = f["stage"], fo.format = f["format"];
     read_size(f, file, ptr, true, fo.width, fo.height);
     if (f.contains("window")) {
+      if constexpr (D != 2)
+        throw SceneError(file, ptr + "/window",
+                         "a window is for 2D scenes; in 3D set the camera (distance zooms)");
       const Eigen::VectorXd w = numbers(f["window"]);
       if (w.size() != 4 || !(w[2] > w[0] && w[3] > w[1]))
         throw SceneError(file, ptr + "/window", "must be [x0, y0, x1, y1] with x1 > x0, y1 > y0");
       fo.window = {w[0], w[1], w[2], w[3]};
     }
-    const Eigen::VectorXd t = numbers(f["times"]);
-    for (Eigen::Index k = 0; k < t.size(); ++k) {
-      if (t[k] > sc.duration + 0.5 * sc.spec.dt)
-        throw SceneError(
-            file, ptr + "/times" + (f["times"].is_array() ? "/" + std::to_string(k) : ""),
-            "must be <= the scene's duration " + g(sc.duration) + " s (got " + g(t[k]) + ")");
-      fo.times.push_back(t[k]);
-    }
+    if (f.contains("view")) fo.look = f["view"];
+    if constexpr (D != 3)
+      if (fo.look == "section")
+        throw SceneError(file, ptr + "/view", "section needs a 3D scene (this one is 2D)");
+    if (f.contains("camera"))
+      fo.own_camera = true, fo.camera = read_camera(f["camera"], out.camera);
+    fo.times = read_times(f, ptr, sc.duration, sc.spec.dt, file);
     out.figures.push_back(std::move(fo));
   }
   if (o.contains("frames")) {
-    flat_only("frames");
     const json& f = o["frames"];
     const std::string ptr = base + "/frames";
     FrameOutput& fr = out.frames;
@@ -390,6 +436,10 @@ template <int D> void read_outputs(const json& o, LoadedScene<D>& sc, const std:
     const bool png = fr.format == "png";
     fr.video = f.value("video", png ? "mp4" : "none");
     fr.flipbook = f.value("flipbook", png);
+    if (f.contains("view")) fr.look = f["view"];
+    if constexpr (D != 3)
+      if (fr.look == "section")
+        throw SceneError(file, ptr + "/view", "section needs a 3D scene (this one is 2D)");
     if (!png && fr.video != "none")
       throw SceneError(file, ptr + "/video",
                        "a video is made from PNG frames: set format to png, or video to none");
@@ -398,7 +448,6 @@ template <int D> void read_outputs(const json& o, LoadedScene<D>& sc, const std:
                        "a flipbook embeds PNG frames: set format to png, or flipbook to false");
   }
   if (o.contains("timelapse")) {
-    flat_only("timelapse");
     const json& f = o["timelapse"];
     TimelapseOutput& tl = out.timelapse;
     tl.every_s = f["every_s"], tl.format = f["format"];
@@ -411,6 +460,22 @@ template <int D> void read_outputs(const json& o, LoadedScene<D>& sc, const std:
     ch.every = f["every"], ch.format = f["format"];
     ch.lengths = f["lengths"], ch.energies = f["energies"], ch.momentum = f["momentum"];
     read_size(f, file, base + "/charts", false, ch.width, ch.height);
+  }
+  if (o.contains("figure1")) {
+    const json& f = o["figure1"];
+    const std::string ptr = base + "/figure1";
+    Figure1Output& f1 = out.figure1;
+    f1.look = f["view"], f1.format = f["format"];
+    read_size(f, file, ptr, true, f1.width, f1.height);
+    f1.times = read_times(f, ptr, sc.duration, sc.spec.dt, file);
+    if (f1.times.size() < 2)
+      throw SceneError(file, ptr + "/times",
+                       "must list two or more moments (got " + std::to_string(f1.times.size()) +
+                           ")");
+  }
+  if (o.contains("vtk")) {
+    const json& f = o["vtk"];
+    out.vtk.every = f["every"], out.vtk.encoding = f["encoding"];
   }
 }
 

@@ -344,6 +344,48 @@ const std::vector<std::string> kStages = {"a",       "b",      "c",        "d", 
                                           "binding", "forces", "transfer", "update"};
 const std::vector<std::string> kFormats = {"png", "svg", "pdf"};
 
+const std::vector<std::string> kLooks = {"auto", "surface", "see-through", "section"};
+constexpr const char* kLookDoc =
+    "3D: auto (see-through in stages a-c, the opaque surface in d), surface, see-through (the "
+    "surface at `opacity`, splines inside show), section (stage d cut by the plane "
+    "view/section, the cut filled by strain-energy density)";
+
+// The camera of the 3D figures. `defaults`: the outputs' camera (every field has one); without:
+// a figure's own camera, whose missing fields are the outputs' camera's.
+Schema make_camera(bool defaults) {
+  auto d = [&](json v) { return defaults ? v : json(); };
+  return schema(
+      "camera",
+      {num("azimuth", d(30.0), "deg", -360, 360,
+           "turn about the up axis: 0 looks from +z (up y) or from -y (up z) with x to the "
+           "right; positive turns the camera towards +x"),
+       num("elevation", d(20.0), "deg", -90, 90, "height of the eye above the horizontal plane"),
+       num("distance", d(0.0), "m", 0, inf,
+           "from the body's centre to the eye; 0 = fit the body into the panel (orthographic: "
+           "a distance sets the zoom, the panel's height showing 2 distance tan(fov/2))"),
+       choice("projection", d("ortho"), {"ortho", "persp"}, "orthographic or perspective"),
+       choice("up", d("y"), {"y", "z"}, "the world axis drawn upwards"),
+       num("fov", d(30.0), "deg", 1, 170, "vertical opening angle (perspective; zoom)")});
+}
+
+Schema make_section() {
+  return schema("section",
+                {of(Kind::Vector, "point", nullptr, "m",
+                    "a point of the cut plane (default: the centre of the body's current box)"),
+                 of(Kind::Vector, "normal", nullptr, "",
+                    "the plane's normal, any length > 0 (default [0, 0, 1]); the half nearer "
+                    "the camera is removed")});
+}
+
+Schema make_view(const Schema& section) {
+  return schema(
+      "view", {choice("look", "auto", kLooks, kLookDoc),
+               num("opacity", 0.3, "", 0.05, 1, "see-through: opacity of the body's surface"),
+               num("feature_angle", 40.0, "deg", 0, 180,
+                   "surface edges whose faces meet at a larger angle are drawn (and the outline)"),
+               object("section", section, "3D: the cut plane of the section look", nullptr)});
+}
+
 Field size(json def, std::string doc) {
   Field f = of(Kind::Integers, "size", std::move(def), "px",
                "[width, height]: 64..20000 each, height 0 = from the body's shape; " + doc);
@@ -351,19 +393,24 @@ Field size(json def, std::string doc) {
   return f;
 }
 
-Schema make_figure() {
+Schema make_figure(const Schema& camera) {
   Field t =
       of(Kind::Numbers, "times", nullptr, "s",
          "when to draw: one time or a list, each drawn after round(t / dt) steps, <= duration");
   t.lo = 0, t.required = true;
-  return schema("figure",
-                {choice("stage", "all", kStages,
-                        "a binding, b spline forces, c transfer, d update, all: the four-panel "
-                        "Figure 2"),
-                 t, choice("format", "png", kFormats, "file format"),
-                 size(json::array({1200, 0}), "PNG pixels, SVG/PDF points"),
-                 of(Kind::Numbers, "window", nullptr, "m",
-                    "[x0, y0, x1, y1]: draw only this part of the scene (default: all of it)")});
+  return schema(
+      "figure",
+      {choice("stage", "all", kStages,
+              "a binding, b spline forces, c transfer, d update, all: the four-panel "
+              "Figure 2"),
+       t, choice("format", "png", kFormats, "file format"),
+       size(json::array({1200, 0}), "PNG pixels, SVG/PDF points"),
+       of(Kind::Numbers, "window", nullptr, "m",
+          "2D: [x0, y0, x1, y1]: draw only this part of the scene (default: all of "
+          "it)"),
+       choice("view", nullptr, kLooks, "3D: this figure's look (default: outputs/view/look)"),
+       object("camera", camera, "3D: this figure's camera; fields not given are outputs/camera's",
+              nullptr)});
 }
 
 Schema make_frames() {
@@ -383,7 +430,28 @@ Schema make_frames() {
       {every, choice("stage", "update", kStages, "what each frame shows (as in figures)"),
        choice("format", "png", kFormats, "frame file format"),
        size(json::array({800, 0}), "the same for every frame"), video,
-       num("fps", 10.0, "1/s", 0, 120, "frames per second of the video and flipbook", true), flip});
+       num("fps", 10.0, "1/s", 0, 120, "frames per second of the video and flipbook", true), flip,
+       choice("view", nullptr, kLooks, "3D: the frames' look (default: outputs/view/look)")});
+}
+
+Schema make_figure1() {
+  Field t = of(Kind::Numbers, "times", nullptr, "s",
+               "two or more moments, each drawn after round(t / dt) steps, <= duration");
+  t.lo = 0, t.required = true;
+  return schema("figure1",
+                {t,
+                 choice("view", "see-through", {"surface", "see-through"},
+                        "3D: see-through (splines and bones show) or the opaque surface"),
+                 choice("format", "png", kFormats, "file format (DIR/figure1.<ext>)"),
+                 size(json::array({1200, 0}), "the whole figure")});
+}
+
+Schema make_vtk() {
+  Field every = integer("every", nullptr, 1, 1e9,
+                        "one file pair every k steps, step 0 included: floor(steps / k) + 1");
+  every.required = true;
+  return schema("vtk", {every, choice("encoding", "base64", {"base64", "ascii"},
+                                      "data arrays as base64 binary (compact) or ASCII text")});
 }
 
 Schema make_timelapse() {
@@ -412,17 +480,30 @@ Schema make_charts() {
 }
 
 Schema make_outputs(const Schema& figure, const Schema& frames, const Schema& timelapse,
-                    const Schema& charts) {
+                    const Schema& charts, const Schema& figure1, const Schema& vtk,
+                    const Schema& camera, const Schema& view) {
   return schema(
       "outputs",
-      {boolean("state", true, "write state.json (final positions, velocities, spline)"),
+      {boolean("state", true,
+               "write state.json (final positions, velocities, spline points; rest positions "
+               "and elements)"),
        integer("series_every", 0, 0, 1e9, "record metrics every k steps (0 = off)"),
-       objects("figures", figure, "stage figures at chosen times into DIR/figures/ (2D)"),
-       object("frames", frames, "a frame sequence into DIR/frames/, a video and a flipbook (2D)",
+       objects("figures", figure, "stage figures at chosen times into DIR/figures/"),
+       object("frames", frames, "a frame sequence into DIR/frames/, a video and a flipbook",
               nullptr),
        object("timelapse", timelapse,
-              "DIR/timelapse: moments of the run overlaid, older ones fading (2D)", nullptr),
-       object("charts", charts, "line charts of the run's time series into DIR/charts/", nullptr)});
+              "DIR/timelapse: moments of the run overlaid, older ones fading", nullptr),
+       object("charts", charts, "line charts of the run's time series into DIR/charts/", nullptr),
+       object("figure1", figure1,
+              "DIR/figure1: moments of one run side by side, one camera (the paper's Figure 1)",
+              nullptr),
+       object("vtk", vtk,
+              "files for ParaView: DIR/vtk/*.vtu (mesh, displacement, velocity, energy density, "
+              "inverted elements) and *.vtp (splines: alpha per segment, force per point), "
+              "DIR/body.pvd and DIR/splines.pvd (time series)",
+              nullptr),
+       object("camera", camera, "3D: one camera for every figure, frame and time-lapse"),
+       object("view", view, "3D: how the body is drawn")});
 }
 
 } // namespace
@@ -445,14 +526,18 @@ const Schema& scene_schema() {
     return s;
   }();
   static const Schema spline = make_spline(transfer, activation, body);
-  static const Schema figure = make_figure(), frames = make_frames(), timelapse = make_timelapse(),
-                      charts = make_charts();
+  static const Schema camera = make_camera(true), figure_camera = make_camera(false),
+                      section = make_section(), view = make_view(section);
+  static const Schema figure = make_figure(figure_camera), frames = make_frames(),
+                      timelapse = make_timelapse(), charts = make_charts(),
+                      figure1 = make_figure1(), vtk = make_vtk();
   static const Schema friction = make_friction();
   static const Schema rigid_body = make_rigid_body(), arena = make_arena(),
                       contact = make_contact(), rigid = make_rigid(rigid_body, arena, contact);
   static const Schema snake = make_snake(), letters = make_letters(transfer, snake);
   static const Schema integrator = make_integrator(),
-                      outputs = make_outputs(figure, frames, timelapse, charts);
+                      outputs = make_outputs(figure, frames, timelapse, charts, figure1, vtk,
+                                             camera, view);
   static const Schema scene = [&] {
     Field dim = integer("dimension", 2, 2, 3, "2 (triangles) or 3 (tetrahedra)");
     Field m = object("mesh", mesh, "the body (required unless the scene has letters)", nullptr);
