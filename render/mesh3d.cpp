@@ -91,9 +91,11 @@ SurfaceView view_surface(const Surface& s, const Points3& X, const Projector& p,
     v.front[f] = n.dot(p.to_eye((a + b + c) / 3)) > 0;
     v.visible_pos[f] = !p.persp || (v.P[t[0]].z() > 1e-3 * p.dist &&
                                     v.P[t[1]].z() > 1e-3 * p.dist && v.P[t[2]].z() > 1e-3 * p.dist);
-    // Back faces are lit from behind as if their normal were flipped (seen from inside).
-    const double d = v.front[f] ? n.dot(l) : -n.dot(l);
-    v.shade[f] = light.ambient + (1 - light.ambient) * std::max(0.0, d);
+    // Back faces are lit as if their normal were flipped (they are seen from inside).
+    const Vec3 m = v.front[f] ? n : Vec3(-n);
+    const double e = m.dot(p.to_eye((a + b + c) / 3));
+    v.shade[f] = std::min(1.0, light.ambient + light.key * std::max(0.0, m.dot(l)) +
+                                   light.head * std::max(0.0, e));
   }
   return v;
 }

@@ -30,10 +30,12 @@ struct Surface {
 /// may be empty: then element is -1 everywhere).
 Surface make_surface(const std::vector<std::array<int, 3>>& facets, const Elements3& T);
 
-/// The key light and ambient term of the Lambert shading: shade = ambient + (1 - ambient)
-/// max(0, n . l), with l fixed in the camera's frame (above, left and in front of the eye).
+/// Lambert shading by a key light and a head light over an ambient term:
+/// shade = ambient + key max(0, n . l) + head max(0, n . v), clamped to 1, with l fixed in the
+/// camera's frame (above, left and in front of the eye) and v towards the eye; faces that look
+/// at the eye are never darker than ambient + head.
 struct Light {
-  double ambient = 0.38;
+  double ambient = 0.3, key = 0.5, head = 0.3;
   double right = -0.35, up = 0.6, toward = 0.72; ///< key light direction in camera axes
   Vec3 direction(const Projector& p) const {
     return (right * p.right + up * p.up + toward * p.toward).normalized();
@@ -46,7 +48,7 @@ struct SurfaceView {
   std::vector<Vec3> normal;      ///< #F unit outward normals (world)
   std::vector<double> depth;     ///< #F mean depth of the facet's corners (larger: farther)
   std::vector<char> front;       ///< #F faces the eye (not culled)
-  std::vector<double> shade;     ///< #F Lambert factor in [ambient, 1]
+  std::vector<double> shade;     ///< #F Lambert factor in [ambient, 1] (see Light)
   std::vector<char> visible_pos; ///< #F every corner in front of the eye (perspective)
 };
 

@@ -340,6 +340,7 @@ void force_arrows(Canvas& c, const Projector& P, const Points3& at, const Points
   }
 }
 
+// The bones' surfaces (opaque, shaded); their joints are marked by joint_marks().
 void draw_bones(Canvas& c, const Projector& P, const Snap3& s, const Points3& X, double u,
                 double feature_angle) {
   for (const auto& b : s.bones) {
@@ -348,12 +349,16 @@ void draw_bones(Canvas& c, const Projector& P, const Snap3& s, const Points3& X,
     BodyPainter bp(c, P, S, X, u, feature_angle);
     BodyStyle st;
     st.colour = [](int) { return hex(kBoneColour); };
-    st.shade = 0.8;
+    st.shade = 0.5;
     st.edge = hex(0x8A7F62);
     st.silhouette_w = 1.0;
     st.feature_w = 0.6;
     bp.draw(st);
   }
+}
+
+// Joint centres (a dot) and hinge axes (dashed), over everything else.
+void joint_marks(Canvas& c, const Projector& P, const Snap3& s, double u) {
   for (const auto& b : s.bones) {
     const Vec3 pv = P.project(b.pivot);
     if (b.axis.norm() > 0) {
@@ -785,6 +790,7 @@ void stage_binding(Canvas& c, const Projector& Pj, const Surface& S, const Plan&
       c.fill(hex(kPointPalette[colour_index++ % kPalette]), 1.0, true);
       c.stroke(hex(kSpline), 1.0, 1.0 * u);
     }
+  joint_marks(c, Pj, s, u);
 }
 
 void stage_forces(Canvas& c, const Projector& Pj, const Surface& S, const Plan& P) {
@@ -796,6 +802,7 @@ void stage_forces(Canvas& c, const Projector& Pj, const Surface& S, const Plan& 
   });
   for (const auto& sp : s.splines) spline_points(c, Pj, sp.p, 0.8 * u);
   for (const auto& sp : s.splines) force_arrows(c, Pj, sp.p, sp.f, P.arrows, u, hex(kArrowColour));
+  joint_marks(c, Pj, s, u);
 }
 
 void stage_transfer(Canvas& c, const Projector& Pj, const Surface& S, const Plan& P) {
@@ -822,6 +829,7 @@ void stage_transfer(Canvas& c, const Projector& Pj, const Surface& S, const Plan
   for (Eigen::Index j = 0, k = 0; j < s.x.cols(); ++j)
     if (in[j]) at.col(k) = s.x.col(j), F.col(k) = s.F_act.col(j), ++k;
   force_arrows(c, Pj, at, F, P.arrows, u, hex(kArrowColour));
+  joint_marks(c, Pj, s, u);
 }
 
 // The cut plane of a section view, oriented so that its normal points at the camera (that half
@@ -938,11 +946,24 @@ void stage_update(Canvas& c, const Projector& Pj, const Surface& S, const Plan& 
         const double al = i < sp.alpha.size() ? sp.alpha[i] : 1.0;
         c.stroke(alpha_colour(al, P.range), 1.0, 3.5 * u);
       }
-      for (Eigen::Index i = 0; i + 1 < sp.p.cols(); ++i) {
+      // Where the spline passes through the plane: inside a segment, or at a spline point on the
+      // plane whose neighbours lie on either side.
+      std::vector<Vec3> crossings;
+      const Eigen::Index n = sp.p.cols();
+      for (Eigen::Index i = 0; i + 1 < n; ++i) {
         const Vec3 a = sp.p.col(i), b = sp.p.col(i + 1);
         const double sa = clip.s(a), sb = clip.s(b);
-        if (!((sa < -eps && sb > eps) || (sa > eps && sb < -eps))) continue;
-        const Vec3 d = Pj.project(a + (sa / (sa - sb)) * (b - a));
+        if ((sa < -eps && sb > eps) || (sa > eps && sb < -eps))
+          crossings.push_back(a + (sa / (sa - sb)) * (b - a));
+      }
+      for (Eigen::Index i = 1; i + 1 < n; ++i) {
+        const double sp0 = clip.s(sp.p.col(i - 1)), s1 = clip.s(sp.p.col(i)),
+                     s2 = clip.s(sp.p.col(i + 1));
+        if (std::abs(s1) <= eps && ((sp0 < -eps && s2 > eps) || (sp0 > eps && s2 < -eps)))
+          crossings.push_back(sp.p.col(i));
+      }
+      for (const Vec3& x : crossings) {
+        const Vec3 d = Pj.project(x);
         c.circle(d.x(), d.y(), 4.5 * u);
         c.fill(hex(0xFFFFFF), 1.0, true);
         c.stroke(hex(kSpline), 1.0, 1.6 * u);
@@ -953,6 +974,7 @@ void stage_update(Canvas& c, const Projector& Pj, const Surface& S, const Plan& 
   } else if (P.look == Look::Surface) {
     for (const auto& sp : s.splines) spline_on_top(c, Pj, sp, P.range, u);
   }
+  if (P.look == Look::SeeThrough) joint_marks(c, Pj, s, u);
 }
 
 void draw_panel(Canvas& c, const Snap3& s, const Surface& S, Stage st, const Rect& rect,
@@ -1238,6 +1260,7 @@ void render_moments(const std::vector<Snapshot<3>>& moments, const FigureOptions
       st.back = true;
       st.alpha = st.back_alpha = std::clamp(o.opacity, 0.05, 1.0);
       bp.draw(st, interior);
+      joint_marks(c, Pj, view, pm.u);
     } else {
       bp.draw(st);
       for (const auto& sp : s.splines) spline_on_top(c, Pj, sp, range, pm.u);
