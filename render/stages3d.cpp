@@ -120,6 +120,25 @@ struct Clip {
   double s(const Vec3& x) const { return (x - point).dot(normal); }
 };
 
+// Where spline sp passes through the plane of `k` (within eps of it): inside a segment, or at a
+// spline point on the plane whose neighbours lie on either side.
+std::vector<Vec3> crossings(const SplineSnapshot<3>& sp, const Clip& k, double eps) {
+  std::vector<Vec3> out;
+  const Eigen::Index n = sp.p.cols();
+  for (Eigen::Index i = 0; i + 1 < n; ++i) {
+    const Vec3 a = sp.p.col(i), b = sp.p.col(i + 1);
+    const double sa = k.s(a), sb = k.s(b);
+    if ((sa < -eps && sb > eps) || (sa > eps && sb < -eps))
+      out.push_back(a + (sa / (sa - sb)) * (b - a));
+  }
+  for (Eigen::Index i = 1; i + 1 < n; ++i) {
+    const double s0 = k.s(sp.p.col(i - 1)), s1 = k.s(sp.p.col(i)), s2 = k.s(sp.p.col(i + 1));
+    if (std::abs(s1) <= eps && ((s0 < -eps && s2 > eps) || (s0 > eps && s2 < -eps)))
+      out.push_back(sp.p.col(i));
+  }
+  return out;
+}
+
 class BodyPainter {
 public:
   BodyPainter(Canvas& c, const Projector& P, const Surface& S, const Points3& X, double u,
@@ -586,7 +605,7 @@ void Plan::build_legend(double panel_w) {
         [u](Canvas& c, double x, double y) {
           for (int k = 0; k < 3; ++k) {
             c.circle(x + 3 * u + 7 * u * k, y, 3.4 * u);
-            c.fill(hex(kPointPalette[k]), 0.3);
+            c.fill(hex(kPointPalette[k]), 0.35);
           }
         },
         "neighbourhood vertices (colours of (a))");
@@ -603,13 +622,17 @@ void Plan::build_legend(double panel_w) {
   }
   case Stage::Update:
   case Stage::All: {
+    // Two bars side by side where they fit at a readable width.
+    const double two = std::max(std::min(bar_w, (lw - 24 * u) / 2), 200 * u);
     std::vector<Legend::Widget> w;
-    if (energy) w.push_back(energy_widget(emax, u, bar_w));
-    w.push_back(alpha_widget(range, u, bar_w));
+    if (energy) w.push_back(energy_widget(emax, u, two));
+    w.push_back(alpha_widget(range, u, energy ? two : bar_w));
     legend.widgets(w);
-    legend.item(rect_swatch(hex(kGhostColour), 1.0, hex(0x8C8C8C), u, 3),
-                "rest shape (ghost)" +
-                    std::string(look == Look::SeeThrough ? ", outline dashed" : ""));
+    legend.item(look == Look::SeeThrough ? rect_swatch(hex(0xFFFFFF), 1.0, hex(0x8C8C8C), u, 3)
+                                         : rect_swatch(hex(kGhostColour), 1.0, hex(0x8C8C8C), u, 3),
+                look == Look::SeeThrough ? "rest shape (ghost): its outline, dashed"
+                : look == Look::Section  ? "rest shape (ghost), cut by the same plane"
+                                         : "rest shape (ghost)");
     const std::string face = energy ? "coloured by its element's energy density" : "plain";
     if (look == Look::Section) {
       const std::string what = energy ? "filled by strain-energy density (unshaded, the bar's "
@@ -620,15 +643,22 @@ void Plan::build_legend(double panel_w) {
       legend.item(
           rect_swatch(energy ? scaled(viridis(0.35), 0.8) : hex(0x56B4E9), 1.0, hex(kBoundary), u),
           "the part behind the plane: boundary faces " + face + ", shaded");
-      legend.item(
-          [u](Canvas& c, double x, double y) {
-            c.circle(x + 10 * u, y, 4.5 * u);
-            c.fill(hex(0xFFFFFF), 1.0, true);
-            c.stroke(hex(kSpline), 1.0, 1.6 * u);
-            c.circle(x + 10 * u, y, 1.4 * u);
-            c.fill(hex(kSpline), 1.0);
-          },
-          "a spline crossing the cut plane");
+      Clip plane;
+      plane.point = opt.cut_point_set ? opt.cut_point : bounds_of(s.x).centre();
+      plane.normal = opt.cut_normal.norm() > 0 ? Vec3(opt.cut_normal.normalized()) : Vec3::UnitZ();
+      size_t crossing = 0;
+      for (const auto& sp : s.splines)
+        crossing += crossings(sp, plane, 1e-6 * world_of(s, opt).radius()).size();
+      if (crossing > 0)
+        legend.item(
+            [u](Canvas& c, double x, double y) {
+              c.circle(x + 10 * u, y, 4.5 * u);
+              c.fill(hex(0xFFFFFF), 1.0, true);
+              c.stroke(hex(kSpline), 1.0, 1.6 * u);
+              c.circle(x + 10 * u, y, 1.4 * u);
+              c.fill(hex(kSpline), 1.0);
+            },
+            "where a spline crosses the cut plane");
       legend.item(alpha_line_swatch(range, u, true),
                   "spline (p = B x) on and in front of the plane, coloured by alpha");
       legend.text("cut plane through " +
@@ -815,7 +845,7 @@ void stage_transfer(Canvas& c, const Projector& Pj, const Surface& S, const Plan
       c.stroke(hex(0x777777), 1.0, 1.2 * u);
     }
   });
-  neighbourhood_dots(c, Pj, s, s.x, u, 0.3);
+  neighbourhood_dots(c, Pj, s, s.x, u, 0.15);
   std::vector<char> in(s.x.cols(), 0);
   for (const auto& sp : s.splines)
     for (int j : sp.W.vertex) in[j] = 1;
@@ -865,6 +895,23 @@ void stage_update(Canvas& c, const Projector& Pj, const Surface& S, const Plan& 
       st.silhouette_w = 1.0;
       st.dash = 4;
       ghost.draw(st);
+    }
+    if (clip.on) { // the ghost's own cut, flat, so that it reads as a solid cut in half
+      std::vector<Face> faces;
+      for (const auto& cp : section(s.X0, s.T, clip.point, clip.normal)) {
+        Face f;
+        f.n = cp.n;
+        for (int k = 0; k < cp.n; ++k) {
+          const Vec3 d = Pj.project(cp.p[k]);
+          f.xy[2 * k] = d.x(), f.xy[2 * k + 1] = d.y();
+        }
+        f.colour = hex(kGhostColour);
+        faces.push_back(f);
+      }
+      const bool png = c.format() == Format::Png;
+      if (png) c.set_antialias(false);
+      paint_faces(c, faces, !png, u);
+      if (png) c.set_antialias(true);
     }
   }
   BodyPainter body(c, Pj, S, s.x, u, P.opt.feature_angle, clip);
@@ -946,23 +993,7 @@ void stage_update(Canvas& c, const Projector& Pj, const Surface& S, const Plan& 
         const double al = i < sp.alpha.size() ? sp.alpha[i] : 1.0;
         c.stroke(alpha_colour(al, P.range), 1.0, 3.5 * u);
       }
-      // Where the spline passes through the plane: inside a segment, or at a spline point on the
-      // plane whose neighbours lie on either side.
-      std::vector<Vec3> crossings;
-      const Eigen::Index n = sp.p.cols();
-      for (Eigen::Index i = 0; i + 1 < n; ++i) {
-        const Vec3 a = sp.p.col(i), b = sp.p.col(i + 1);
-        const double sa = clip.s(a), sb = clip.s(b);
-        if ((sa < -eps && sb > eps) || (sa > eps && sb < -eps))
-          crossings.push_back(a + (sa / (sa - sb)) * (b - a));
-      }
-      for (Eigen::Index i = 1; i + 1 < n; ++i) {
-        const double sp0 = clip.s(sp.p.col(i - 1)), s1 = clip.s(sp.p.col(i)),
-                     s2 = clip.s(sp.p.col(i + 1));
-        if (std::abs(s1) <= eps && ((sp0 < -eps && s2 > eps) || (sp0 > eps && s2 < -eps)))
-          crossings.push_back(sp.p.col(i));
-      }
-      for (const Vec3& x : crossings) {
+      for (const Vec3& x : crossings(sp, clip, eps)) {
         const Vec3 d = Pj.project(x);
         c.circle(d.x(), d.y(), 4.5 * u);
         c.fill(hex(0xFFFFFF), 1.0, true);
