@@ -742,7 +742,9 @@ void render_moments(const std::vector<Snapshot2>& moments, const FigureOptions& 
     if (m.energy_density.size() > 0)
       o.energy_max = std::max(o.energy_max, m.energy_density.maxCoeff());
   const int W = std::max(o.width, 64);
-  const int cols = std::min(n, 4), rows = (n + cols - 1) / cols;
+  // Wide bodies one under the other (as Figure 2 stacks its panels), so that each panel keeps
+  // the figure's width and its text its size; others side by side, at most four in a row.
+  const int cols = stacked(moments.front(), o) ? 1 : std::min(n, 4), rows = (n + cols - 1) / cols;
   const double pw = double(W) / cols;
   const double u = metrics(W).u;
   const double top = kHeader * u;

@@ -99,7 +99,8 @@ void render_timelapse(const std::vector<Snapshot2>& moments, Stage stage, const 
                       const std::string& path);
 
 /// Figure 1 of a 2D run (the paper's Figure 1 shows two moments of one run): stage d panels side
-/// by side (at most four in a row), one box and one energy scale for all.
+/// by side (at most four in a row; one under the other for wide bodies), one box and one energy
+/// scale for all.
 void render_moments(const std::vector<Snapshot2>& moments, const FigureOptions& opt,
                     const std::string& path);
 

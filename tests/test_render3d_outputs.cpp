@@ -291,11 +291,13 @@ TEST_CASE("Figure 1 of a 2D run: the moments side by side in one image") {
   REQUIRE(im.ok());
   CHECK(im.width() == 900);
   CHECK(r["rendering"]["figure1"]["moments"].size() == 3);
-  // Three panels: ink in each third.
+  // The bar is wide: three panels one under the other, each with ink.
+  const int top = 48, ph = (im.height() - top) / 3;
+  CHECK(ph > 100);
   for (int k = 0; k < 3; ++k) {
     long ink = 0;
-    for (int y = 0; y < im.height(); y += 2)
-      for (int x = k * 300; x < (k + 1) * 300; x += 2) ink += !near(im.at(x, y), 0xFFFFFF, 10);
+    for (int y = top + k * ph; y < top + (k + 1) * ph; y += 2)
+      for (int x = 0; x < im.width(); x += 2) ink += !near(im.at(x, y), 0xFFFFFF, 10);
     CHECK(ink > 500);
   }
 }
