@@ -116,7 +116,7 @@ void share_box(const std::vector<Snapshot<2>>& frames, render::FigureOptions& op
   opt.world = box;
 }
 void share_box(const std::vector<Snapshot<3>>& frames, render::FigureOptions& opt) {
-  for (const auto& f : frames) opt.world3.add(render::world_bounds(f));
+  for (const auto& f : frames) opt.world3.add(render::world_fit(f, frames.front().boundary));
 }
 
 } // namespace

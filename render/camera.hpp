@@ -14,6 +14,7 @@
 
 #include <array>
 #include <string>
+#include <vector>
 
 namespace actspline::render {
 
@@ -48,6 +49,20 @@ struct Bounds3 {
   double radius() const { return std::max(0.5 * (hi - lo).norm(), 1e-12); }
 };
 
+/// What a camera fits: the box (its centre is the target, its size sets an auto-fitted
+/// perspective distance) and the points whose projection must fill the panel (empty: the box's
+/// eight corners, which bound everything inside the box). Points fit tighter: a box's corners
+/// stick out of a cylinder seen at an angle.
+struct Fit {
+  Bounds3 box;
+  std::vector<Vec3> points;
+  bool valid() const { return box.valid(); }
+  void add(const Fit& f) {
+    box.add(f.box);
+    points.insert(points.end(), f.points.begin(), f.points.end());
+  }
+};
+
 /// A camera resolved for one panel: world point -> device pixel (x right, y down) and depth.
 struct Projector {
   Vec3 target = Vec3::Zero();
@@ -79,13 +94,12 @@ struct Projector {
 Projector orient(const Camera& cam);
 
 /// The projector that shows `world` in the rectangle (x, y, w, h) with `margin` pixels free on
-/// every side: the target is the box centre; with distance 0 the box's eight corners fit
-/// (which bounds everything inside the box, in perspective too), otherwise the distance sets
-/// the scale.
-Projector fit_camera(const Camera& cam, const Bounds3& world, double x, double y, double w,
-                     double h, double margin);
+/// every side: the target is the box centre; with distance 0 the fit's points (or the box's
+/// corners) fill the rectangle, otherwise the distance sets the scale.
+Projector fit_camera(const Camera& cam, const Fit& world, double x, double y, double w, double h,
+                     double margin);
 
 /// Width over height of `world` as `cam` shows it (auto-fitted): for layouts.
-double projected_aspect(const Camera& cam, const Bounds3& world);
+double projected_aspect(const Camera& cam, const Fit& world);
 
 } // namespace actspline::render

@@ -54,9 +54,9 @@ struct FigureOptions {
   Vec3 cut_point = Vec3::Zero();
   bool cut_point_set = false;
   Vec3 cut_normal = Vec3::UnitZ();
-  /// World box the camera fits; invalid (the default): the snapshot's own (rest and current
-  /// shape, splines, control points). Frames of one animation share one box.
-  Bounds3 world3;
+  /// What the camera fits; invalid (the default): the snapshot's own (world_fit: rest and
+  /// current surface, splines, control points). Frames of one animation share one.
+  Fit world3;
 };
 
 /// The box [x0, y0, x1, y1] a figure of `s` fits by default: rest and current mesh, splines and

@@ -74,8 +74,8 @@ Bounds3 bounds_of(const Points3& X) {
   return b;
 }
 
-Bounds3 world_of(const Snap3& s, const FigureOptions& opt) {
-  return opt.world3.valid() ? opt.world3 : world_bounds(s);
+Fit world_of(const Snap3& s, const FigureOptions& opt) {
+  return opt.world3.valid() ? opt.world3 : world_fit(s);
 }
 
 // The look of a panel: see FigureOptions::look.
@@ -648,7 +648,7 @@ void Plan::build_legend(double panel_w) {
       plane.normal = opt.cut_normal.norm() > 0 ? Vec3(opt.cut_normal.normalized()) : Vec3::UnitZ();
       size_t crossing = 0;
       for (const auto& sp : s.splines)
-        crossing += crossings(sp, plane, 1e-6 * world_of(s, opt).radius()).size();
+        crossing += crossings(sp, plane, 1e-6 * world_of(s, opt).box.radius()).size();
       if (crossing > 0)
         legend.item(
             [u](Canvas& c, double x, double y) {
@@ -972,7 +972,7 @@ void stage_update(Canvas& c, const Projector& Pj, const Surface& S, const Plan& 
     c.stroke(hex(kBoundary), 1.0, 1.3 * u);
     // Splines: what lies on the plane or in the removed half (in front of the cut) is drawn; a
     // crossing of the plane is ringed.
-    const double eps = 1e-6 * world_of(s, P.opt).radius();
+    const double eps = 1e-6 * world_of(s, P.opt).box.radius();
     for (const auto& sp : s.splines) {
       // The visible part of segment i (false: none of it).
       auto visible = [&](Eigen::Index i, Vec3& a, Vec3& b) {
@@ -1009,7 +1009,7 @@ void stage_update(Canvas& c, const Projector& Pj, const Surface& S, const Plan& 
 }
 
 void draw_panel(Canvas& c, const Snap3& s, const Surface& S, Stage st, const Rect& rect,
-                const Bounds3& world, const FigureOptions& opt) {
+                const Fit& world, const FigureOptions& opt) {
   const Plan P(s, st, opt, rect.w);
   title(c, P, rect);
   const Rect pr = plot_rect(rect, P);
@@ -1054,6 +1054,25 @@ double panel_height(const Snap3& s, Stage st, const FigureOptions& opt, double p
 
 } // namespace
 
+Fit world_fit(const Snapshot<3>& s, const std::vector<std::array<int, 3>>& boundary) {
+  Fit f;
+  f.box = world_bounds(s);
+  std::vector<char> on(std::max(s.x.cols(), s.X0.cols()), 0);
+  for (const auto& t : boundary)
+    for (int v : t)
+      if (v >= 0 && v < int(on.size())) on[v] = 1;
+  for (size_t v = 0; v < on.size(); ++v) {
+    if (!on[v]) continue;
+    if (Eigen::Index(v) < s.x.cols()) f.points.push_back(s.x.col(v));
+    if (Eigen::Index(v) < s.X0.cols()) f.points.push_back(s.X0.col(v));
+  }
+  for (const auto& sp : s.splines) {
+    for (Eigen::Index i = 0; i < sp.p.cols(); ++i) f.points.push_back(sp.p.col(i));
+    for (const auto& g : sp.control) f.points.push_back(g);
+  }
+  return f;
+}
+
 Bounds3 world_bounds(const Snapshot<3>& s) {
   Bounds3 b = bounds_of(s.X0);
   b.add(bounds_of(s.x));
@@ -1085,7 +1104,7 @@ void render_figure(const Snapshot<3>& s, Stage stage, const FigureOptions& opt,
                    const std::string& path) {
   const auto [W, H] = figure_size(s, stage, opt);
   const Surface S = make_surface(s.boundary, s.T);
-  const Bounds3 world = world_of(s, opt);
+  const Fit world = world_of(s, opt);
   Canvas c(opt.format, W, H, path);
   c.rect(0, 0, W, H);
   c.fill(hex(0xFFFFFF), 1.0);
@@ -1128,7 +1147,7 @@ void render_timelapse(const std::vector<Snapshot<3>>& moments, Stage stage,
   const int n = int(moments.size());
   FigureOptions o = opt;
   if (!o.world3.valid())
-    for (const auto& m : moments) o.world3.add(world_bounds(m));
+    for (const auto& m : moments) o.world3.add(world_fit(m, first.boundary));
   const Surface S = make_surface(first.boundary, first.T);
   const int W = std::max(o.width, 64);
   const Metrics3 m = metrics3(W);
@@ -1224,7 +1243,7 @@ void render_moments(const std::vector<Snapshot<3>>& moments, const FigureOptions
   const int n = int(moments.size());
   FigureOptions o = opt;
   if (!o.world3.valid())
-    for (const auto& m : moments) o.world3.add(world_bounds(m));
+    for (const auto& m : moments) o.world3.add(world_fit(m, first.boundary));
   const Look look = o.look == Look::Auto ? Look::SeeThrough : o.look;
   const Surface S = make_surface(first.boundary, first.T);
   const int W = std::max(o.width, 64);

@@ -17,6 +17,14 @@ namespace actspline::render {
 /// The box a 3D figure of `s` fits by default: rest and current mesh, splines, control points.
 Bounds3 world_bounds(const Snapshot<3>& s);
 
+/// What a 3D figure of `s` fits by default: world_bounds(s) and the points of the rest and
+/// current surface (the vertices of `boundary`: s.boundary, or a stored snapshot's first's),
+/// the spline points and control points.
+Fit world_fit(const Snapshot<3>& s, const std::vector<std::array<int, 3>>& boundary);
+inline Fit world_fit(const Snapshot<3>& s) {
+  return world_fit(s, s.boundary);
+}
+
 /// The size a figure of `stage` gets with `opt` (resolves height = 0).
 std::pair<int, int> figure_size(const Snapshot<3>& s, Stage stage, const FigureOptions& opt);
 

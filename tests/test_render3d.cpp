@@ -173,10 +173,10 @@ TEST_CASE("camera: points project where the azimuth, elevation and up axis say")
 TEST_CASE("camera: perspective enlarges what is nearer by dist / depth; fitting fills the rect") {
   render::Camera c;
   c.azimuth = 0, c.elevation = 0, c.projection = render::Projection::Persp, c.distance = 2.0;
-  render::Bounds3 box;
-  box.add(Vec3(-0.5, -0.5, -0.5)), box.add(Vec3(0.5, 0.5, 0.5));
+  render::Fit box;
+  box.box.add(Vec3(-0.5, -0.5, -0.5)), box.box.add(Vec3(0.5, 0.5, 0.5));
   const auto p = render::fit_camera(c, box, 0, 0, 400, 400, 0);
-  const double cx = p.project(box.centre()).x();
+  const double cx = p.project(box.box.centre()).x();
   const double at_target = p.project(Vec3(0.1, 0, 0)).x() - cx;
   const double nearer = p.project(Vec3(0.1, 0, 1.0)).x() - cx; // depth 1 instead of 2
   CHECK(at_target > 0);
@@ -191,8 +191,8 @@ TEST_CASE("camera: perspective enlarges what is nearer by dist / depth; fitting 
   for (auto proj : {render::Projection::Ortho, render::Projection::Persp}) {
     render::Camera a;
     a.azimuth = 37, a.elevation = 21, a.projection = proj;
-    render::Bounds3 b;
-    b.add(Vec3(0, -0.05, -0.05)), b.add(Vec3(1, 0.05, 0.05));
+    render::Fit b; // the box alone: its corners fit
+    b.box.add(Vec3(0, -0.05, -0.05)), b.box.add(Vec3(1, 0.05, 0.05));
     const double X = 10, Y = 20, W = 600, H = 300, m = 15;
     const auto f = render::fit_camera(a, b, X, Y, W, H, m);
     double x0 = 1e9, y0 = 1e9, x1 = -1e9, y1 = -1e9;
@@ -207,6 +207,12 @@ TEST_CASE("camera: perspective enlarges what is nearer by dist / depth; fitting 
     CHECK(y1 <= Y + H - m + 1e-6);
     const bool tight = std::abs(x0 - (X + m)) < 1e-6 || std::abs(y0 - (Y + m)) < 1e-6;
     CHECK(tight);
+    // With points (here: the axis' two ends) those fill the rect, the corners may stick out.
+    b.points = {Vec3(0, 0, 0), Vec3(1, 0, 0)};
+    const auto g = render::fit_camera(a, b, X, Y, W, H, m);
+    const Vec3 e0 = g.project(b.points[0]), e1 = g.project(b.points[1]);
+    CHECK(std::min(e0.x(), e1.x()) == doctest::Approx(X + m));
+    CHECK(std::max(e0.x(), e1.x()) == doctest::Approx(X + W - m));
   }
 }
 
