@@ -530,10 +530,13 @@ void Plan::build_legend(double panel_w) {
                                deg(opt.feature_angle) + " and the outline";
   const std::string body_opaque = "body surface (opaque): marks inside are drawn over it";
   const Rgb body = hex(kBodyColour);
+  // Stages a and c draw the surface triangles too (thin grey lines).
+  const bool mesh_lines = stage == Stage::Binding || stage == Stage::Transfer;
   auto body_item = [&] {
     legend.item(
         rect_swatch(body, look == Look::SeeThrough ? opt.opacity + 0.2 : 1.0, hex(kBoundary), u),
-        look == Look::SeeThrough ? body_see : body_opaque);
+        (look == Look::SeeThrough ? body_see : body_opaque) +
+            (mesh_lines ? "; thin lines: the surface's triangles" : ""));
   };
   auto bones_item = [&] {
     if (!s.bones.empty())
@@ -541,7 +544,16 @@ void Plan::build_legend(double panel_w) {
   };
   switch (stage) {
   case Stage::Binding: {
-    legend.item(point_swatch(u), "spline point (at rest); filled: its neighbourhood is shown");
+    legend.item(
+        [u](Canvas& c, double x, double y) {
+          c.move_to(x + 1 * u, y);
+          c.line_to(x + 19 * u, y);
+          c.stroke(hex(kSpline), 1.0, 1.6 * u);
+          c.circle(x + 10 * u, y, 2.6 * u);
+          c.fill(hex(0xFFFFFF), 1.0, true);
+          c.stroke(hex(kSpline), 1.0, 1.0 * u);
+        },
+        "spline and its points at rest; filled: a point whose neighbourhood is shown");
     bool any_control = false;
     for (const auto& sp : s.splines) any_control = any_control || !sp.control.empty();
     if (any_control)
@@ -639,7 +651,8 @@ void Plan::build_legend(double panel_w) {
                                         "colours)"
                                       : "filled";
       legend.item(rect_swatch(energy ? viridis(0.6) : hex(0x56B4E9), 1.0, hex(kBoundary), u),
-                  "cut through the deformed body: each cut tetrahedron " + what);
+                  "cut through the deformed body: each cut tetrahedron " + what +
+                      ", thin white lines between them");
       legend.item(
           rect_swatch(energy ? scaled(viridis(0.35), 0.8) : hex(0x56B4E9), 1.0, hex(kBoundary), u),
           "the part behind the plane: boundary faces " + face + ", shaded");
@@ -670,7 +683,8 @@ void Plan::build_legend(double panel_w) {
                               look == Look::SeeThrough ? opt.opacity + 0.2 : 1.0, hex(kBoundary),
                               u),
                   "deformed body: each boundary face " + face + ", shaded" +
-                      (look == Look::SeeThrough ? ", see-through" : ""));
+                      (look == Look::SeeThrough ? ", see-through"
+                                                : "; thin white lines: the surface's triangles"));
       legend.item(alpha_line_swatch(range, u, look != Look::SeeThrough),
                   look == Look::SeeThrough
                       ? "spline (p = B x), moves with the mesh, coloured by alpha"
