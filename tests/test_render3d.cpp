@@ -170,7 +170,8 @@ TEST_CASE("camera: points project where the azimuth, elevation and up axis say")
   }
 }
 
-TEST_CASE("camera: perspective enlarges what is nearer by dist / depth; fitting fills the rect") {
+TEST_CASE(
+    "camera: perspective enlarges what is nearer by dist / depth, and fitting fills the rect") {
   render::Camera c;
   c.azimuth = 0, c.elevation = 0, c.projection = render::Projection::Persp, c.distance = 2.0;
   render::Fit box;
@@ -274,7 +275,8 @@ TEST_CASE("culling: a cube seen from a corner shows three faces, the far three a
   }
 }
 
-TEST_CASE("surface topology: each facet's element holds it; a closed surface has V - E + F = 2") {
+TEST_CASE(
+    "surface topology: each facet's element holds it, and a closed surface has V - E + F = 2") {
   const auto m = box_mesh(1, 0.2, 0.1, 6, 2, 1);
   const auto S = render::make_surface(m->boundary_facets(), m->elements());
   std::set<int> verts;
@@ -475,7 +477,7 @@ TEST_CASE("see-through: the spline inside shows through a 30% surface, not throu
 }
 
 TEST_CASE(
-    "section: the cut shows each tet's energy colour; a spline crossing the plane is ringed") {
+    "section: the cut shows each tet's energy colour, and a spline crossing the plane is ringed") {
   const auto s = contracted().snap();
   render::FigureOptions opt;
   opt.width = 1000;
@@ -589,7 +591,7 @@ TEST_CASE("bones: drawn where the snapshot has them (surface and joint), absent 
   CHECK(red_minus_blue(off) < -10);
 }
 
-TEST_CASE("Figure 1: moments side by side under one camera; the contracted one is shorter") {
+TEST_CASE("Figure 1: moments side by side under one camera, the contracted one shorter") {
   const Run3 rest(0);
   const auto a = rest.snap(), b = contracted().snap();
   render::FigureOptions opt;

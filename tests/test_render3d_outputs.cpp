@@ -112,7 +112,8 @@ std::string error_of(const app::json& outputs, int dimension = 3) {
 
 } // namespace
 
-TEST_CASE("3D run: figures, frames, flipbook, time-lapse, Figure 1 and charts; state unchanged") {
+TEST_CASE("3D run: figures, frames, flipbook, time-lapse, Figure 1 and charts, and the state is "
+          "unchanged") {
   const app::json outputs = app::json::parse(R"({
     "camera": { "azimuth": 20, "elevation": 15 },
     "figures": [ { "stage": "all", "times": [0.04], "size": [600, 0] },

@@ -121,7 +121,7 @@ app::json cylinder(const std::string& encoding, int every) {
 
 } // namespace
 
-TEST_CASE("vtk: VTK's readers read every file of the series; the fields are the run's") {
+TEST_CASE("vtk: VTK's readers read every file of the series, and the fields are the run's") {
   if (!have_vtk()) {
     WARN_MESSAGE(false, "skipped: /usr/bin/python3 cannot import vtkmodules (Debian package "
                         "python3-vtk9 missing; .ci/setup installs it)");
