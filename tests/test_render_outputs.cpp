@@ -7,6 +7,7 @@
 #include "render/stages.hpp"
 
 #include "tests/png_image.hpp"
+#include "tests/report_support.hpp"
 
 #include <doctest/doctest.h>
 
@@ -22,6 +23,7 @@
 #include <unistd.h>
 
 using namespace actspline;
+using actspline::test::comparable;
 namespace fs = std::filesystem;
 
 namespace {
@@ -91,12 +93,6 @@ int count_occurrences(const std::string& text, const std::string& what) {
 
 // The report without what legitimately differs between two runs (timings) or between a run with
 // figures and one without (what was rendered and what was skipped for it).
-app::json comparable(app::json r) {
-  for (const char* k : {"wall_time_s", "bind_s", "stage_ms", "rendering", "skipped"}) r.erase(k);
-  if (r.contains("solver")) r["solver"].erase("ms_per_step"); // timings
-  return r;
-}
-
 bool skipped_has(const app::json& report, const std::string& stage) {
   for (const auto& s : report["skipped"])
     if (s["stage"] == stage) return true;
