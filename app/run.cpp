@@ -111,6 +111,18 @@ template <int D> json metrics(const Simulation<D>& sim) {
   return m;
 }
 
+json mesh_json(const MeshInfo& m) {
+  json j = {{"generator", m.generator}, {"seconds", m.seconds}};
+  if (!m.cache_file.empty()) j["cache"] = {{"file", m.cache_file}, {"hit", m.from_cache}};
+  if (m.has_quality)
+    j["quality"] = {{"min_dihedral_deg", m.min_dihedral},
+                    {"p01_dihedral_deg", m.p01_dihedral},
+                    {"max_dihedral_deg", m.max_dihedral},
+                    {"worst_radius_ratio", m.worst_radius_ratio},
+                    {"worst_tet", m.worst_tet}};
+  return j;
+}
+
 template <int D> json state(const Simulation<D>& sim) {
   json s;
   s["time"] = sim.time();
@@ -187,10 +199,13 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
 
   const auto t0 = Clock::now();
   auto last_print = t0;
+  long unconverged = 0; // static steps whose Newton solve stopped at its iteration cap
   try {
     for (long i = 0; i < steps && failure.empty(); ++i) {
       if (scene.control) scene.control(sim);
       sim.step();
+      if (scene.spec.integrator == Integrator::Static && !sim.last_solve().converged)
+        ++unconverged;
       if (every > 0 && (i + 1) % every == 0) record();
       renderer.observe(sim);
       if (progress) {
@@ -248,9 +263,31 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
   for (const auto& f : sim.force_fields()) fields.push_back(f->name());
   report["force_fields"] = fields;
   if (scene.report) report.update(json::parse(scene.report(sim)));
+  report["mesh"] = mesh_json(scene.mesh_info);
+
+  // A run never succeeds quietly with a doubtful answer: these go to the console and the report.
+  json warnings = report.contains("warnings") ? report["warnings"] : json::array();
+  const json final_metrics = metrics(sim);
+  if (const int inv = final_metrics["inverted_elements"]; inv > 0)
+    warnings.push_back(std::to_string(inv) + " inverted element(s) at the end of the run");
+  for (const auto& s : sim.splines())
+    if (s.binding.fallbacks() > 0)
+      warnings.push_back("spline " + s.name + ": " + std::to_string(s.binding.fallbacks()) +
+                         " point(s) fell back to barycentric transfer (no neighbourhood within "
+                         "the radius)");
+  if (unconverged > 0)
+    warnings.push_back(std::to_string(unconverged) + " static step(s) stopped at " +
+                       std::to_string(scene.spec.static_iterations) +
+                       " Newton iterations (integrator/static_iterations) before converging");
+  // (A failed run says one line, its failure; the warnings are in its report.)
+  if (failure.empty())
+    for (const auto& w : warnings)
+      std::fprintf(stderr, "actspline: warning: %s: %s\n", file.c_str(),
+                   w.get<std::string>().c_str());
+  report["warnings"] = warnings;
   renderer.finish(sim, report, skipped);
   report["skipped"] = skipped;
-  report["metrics"] = metrics(sim);
+  report["metrics"] = final_metrics;
   if (every > 0) report["series"] = series;
   report["status"] = failure.empty() ? "ok" : "failed";
   if (!failure.empty()) report["error"] = failure;

@@ -6,6 +6,7 @@
 #include "src2d/generators.hpp"
 #include "src2d/rigid_world.hpp"
 #include "src3d/arm.hpp"
+#include "src3d/arm_control.hpp"
 #include "src3d/generators.hpp"
 
 #include <algorithm>
@@ -566,6 +567,153 @@ bool present(const json& j, const char* key) {
 namespace {
 
 // The bones of a scene: elements by region or by box, parents by name, angles in degrees.
+// Joint-angle targets (src3d/arm_control.hpp). The poses are solved on the first step of a run
+// (not when the scene is read: a figure or a validation does not pay for them); the muscles'
+// alphas then follow keyframes through the solved poses, and the report lists each pose's
+// result (a pose that did not converge is a warning).
+void read_control(const json& c, Scene<3>& sc, const std::string& file) {
+  struct State {
+    std::vector<src3d::JointControl> joints;
+    src3d::ArmControlOptions options;
+    std::vector<double> times, ramps;
+    std::vector<std::vector<double>> targets;
+    bool solved = false;
+    std::vector<src3d::ArmControlResult> results;
+    std::vector<Activation> activation; // per spline; empty for the uncontrolled ones
+    double seconds = 0;
+    std::vector<std::string> names; // of the splines
+  };
+  auto st = std::make_shared<State>();
+  for (const auto& sp : sc.spec.splines) st->names.push_back(sp.name);
+  const auto& bones = sc.spec.bones;
+  const auto& splines = sc.spec.splines;
+  auto spline_index = [&](const std::string& name, const std::string& ptr) {
+    for (size_t s = 0; s < splines.size(); ++s)
+      if (splines[s].name == name) return int(s);
+    throw SceneError(file, ptr, "no spline is named '" + name + "'");
+  };
+  for (size_t i = 0; i < c["joints"].size(); ++i) {
+    const json& jc = c["joints"][i];
+    const std::string ptr = "/control/joints/" + std::to_string(i);
+    src3d::JointControl jt;
+    const std::string bone = jc["bone"];
+    for (size_t b = 0; b < bones.size(); ++b)
+      if (bones[b].name == bone) jt.bone = int(b);
+    if (jt.bone < 0) throw SceneError(file, ptr + "/bone", "no bone is named '" + bone + "'");
+    jt.angle = jc["angle"] == "elevation" ? src3d::JointControl::Angle::Elevation
+                                          : src3d::JointControl::Angle::Hinge;
+    if (jt.angle == src3d::JointControl::Angle::Hinge &&
+        bones[size_t(jt.bone)].joint.type != JointSpec<3>::Type::Hinge)
+      throw SceneError(file, ptr + "/angle", "bone '" + bone + "' has no hinge (use elevation)");
+    jt.agonist = spline_index(jc["agonist"], ptr + "/agonist");
+    jt.antagonist = spline_index(jc["antagonist"], ptr + "/antagonist");
+    for (const auto& o : st->joints)
+      for (int s : {jt.agonist, jt.antagonist})
+        if (s == o.agonist || s == o.antagonist || jt.agonist == jt.antagonist)
+          throw SceneError(file, ptr, "a spline drives one joint, as agonist or antagonist");
+    if (jt.agonist == jt.antagonist)
+      throw SceneError(file, ptr, "the agonist and the antagonist must differ");
+    st->joints.push_back(jt);
+  }
+  if (st->joints.empty()) throw SceneError(file, "/control/joints", "give at least one joint");
+  double last = -1;
+  for (size_t k = 0; k < c["poses"].size(); ++k) {
+    const json& p = c["poses"][k];
+    const std::string ptr = "/control/poses/" + std::to_string(k);
+    std::vector<double> a;
+    if (p["angles"].is_number()) a.push_back(p["angles"]);
+    else for (const auto& v : p["angles"]) a.push_back(v);
+    if (a.size() != st->joints.size())
+      throw SceneError(file, ptr + "/angles",
+                       "give one angle per controlled joint (" +
+                           std::to_string(st->joints.size()) + ")");
+    const double t = p["time"];
+    if (!(t > last)) throw SceneError(file, ptr + "/time", "poses must be in increasing time");
+    last = t;
+    st->times.push_back(t), st->ramps.push_back(p["ramp"]), st->targets.push_back(a);
+  }
+  if (st->times.empty()) throw SceneError(file, "/control/poses", "give at least one pose");
+  st->options.tolerance = c["tolerance"];
+  st->options.max_iterations = c["max_iterations"];
+  st->options.alpha_min = c["alpha_min"];
+  st->options.settle_speed = c["settle_speed"];
+  st->options.max_settle_steps = c["max_settle_steps"];
+  st->options.extra_damping = c["damping"];
+
+  auto mesh = sc.mesh;
+  const SimulationSpec<3> spec = sc.spec;
+  auto solve = [st, mesh, spec, file] {
+    if (st->solved) return;
+    st->solved = true;
+    const auto t0 = std::chrono::steady_clock::now();
+    try {
+      src3d::ArmController ctl(mesh, spec, st->joints, st->options);
+      st->activation.assign(spec.splines.size(), Activation{});
+      std::vector<Activation::Key> keys(spec.splines.size());
+      std::vector<Eigen::VectorXd> prev(spec.splines.size(), Eigen::VectorXd::Ones(1));
+      for (size_t k = 0; k < st->times.size(); ++k) {
+        st->results.push_back(ctl.solve(st->targets[k]));
+        const auto& r = st->results.back();
+        for (const auto& jt : st->joints)
+          for (int s : {jt.agonist, jt.antagonist}) {
+            auto& a = st->activation[size_t(s)];
+            a.kind = Activation::Kind::Keyframes;
+            const double t0k = std::max(0.0, st->times[k] - st->ramps[k]);
+            if (a.keys.empty() || t0k > a.keys.back().time)
+              a.keys.push_back({t0k, prev[size_t(s)]});
+            a.keys.push_back({st->times[k], r.alpha[size_t(s)]});
+            prev[size_t(s)] = r.alpha[size_t(s)];
+          }
+      }
+    } catch (const Error& e) {
+      throw SceneError(file, "/control", e.what());
+    }
+    st->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
+  sc.control = [st, solve](Simulation<3>& sim) {
+    solve();
+    for (size_t s = 0; s < st->activation.size(); ++s) {
+      const Activation& a = st->activation[s];
+      if (a.kind != Activation::Kind::Keyframes) continue;
+      Eigen::VectorXd alpha;
+      a.evaluate(sim.time(), sim.splines()[s].s_mid, alpha);
+      sim.set_alpha(int(s), alpha);
+    }
+  };
+  sc.report = [st](const Simulation<3>&) {
+    json poses = json::array(), warnings = json::array();
+    for (size_t k = 0; k < st->results.size(); ++k) {
+      const auto& r = st->results[k];
+      json alpha = json::object();
+      for (const auto& jt : st->joints)
+        for (int s : {jt.agonist, jt.antagonist})
+          alpha[st->names[size_t(s)]] = r.alpha[size_t(s)].mean();
+      poses.push_back({{"time", st->times[k]},
+                       {"alpha", alpha},
+                       {"target_deg", r.target},
+                       {"angle_deg", r.angle},
+                       {"drive", r.drive},
+                       {"converged", r.converged},
+                       {"settled", r.settled},
+                       {"equilibria", r.iterations},
+                       {"relax_steps", r.steps},
+                       {"max_error_deg", r.max_error}});
+      if (!r.converged) {
+        std::ostringstream w;
+        w << "control: pose " << k << " (t = " << st->times[k] << " s) "
+          << (r.settled ? "" : "did not settle and ") << "reached";
+        for (size_t i = 0; i < r.angle.size(); ++i)
+          w << (i ? "," : "") << " " << r.angle[i] << " deg for " << r.target[i];
+        w << " after " << r.iterations << " equilibria";
+        warnings.push_back(w.str());
+      }
+    }
+    json out = {{"control", {{"poses", poses}, {"seconds", st->seconds}}}};
+    if (!warnings.empty()) out["warnings"] = warnings;
+    return out.dump();
+  };
+}
+
 template <int D>
 std::vector<BoneSpec<D>> read_bones(const json& bones, const Mesh<D>& mesh,
                                     const std::vector<int>& region, const std::string& file) {
@@ -795,6 +943,13 @@ template <int D> LoadedScene<D> build_scene(const json& j, const std::string& fi
   }
   sc.duration = j["duration"];
   sc.steps = std::max(0L, std::lround(sc.duration / sc.spec.dt));
+  if (present(j, "control")) {
+    if constexpr (D == 3) {
+      read_control(j["control"], sc, file);
+    } else {
+      throw SceneError(file, "/control", "joint-angle control is 3D (dimension 3)");
+    }
+  }
   read_outputs<D>(j["outputs"], sc, file);
   return sc;
 }

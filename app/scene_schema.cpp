@@ -192,6 +192,45 @@ Schema make_bone(const Schema& box, const Schema& joint) {
                       json{{"type", "fixed"}})});
 }
 
+Schema make_joint_control() {
+  Field bone = of(Kind::String, "bone", nullptr, "", "the bone whose angle is controlled");
+  bone.required = true;
+  Field ag = of(Kind::String, "agonist", nullptr, "", "the spline that raises the angle");
+  ag.required = true;
+  Field an = of(Kind::String, "antagonist", nullptr, "", "the spline that lowers it");
+  an.required = true;
+  return schema("joint control",
+                {bone,
+                 choice("angle", "hinge", {"hinge", "elevation"},
+                        "hinge: the bone's hinge angle; elevation: its axis above the horizontal "
+                        "plane (normal to gravity)"),
+                 ag, an});
+}
+
+Schema make_pose() {
+  Field time = num("time", nullptr, "s", 0, 1e6, "when the pose is reached");
+  time.required = true;
+  Field angles = of(Kind::Numbers, "angles", nullptr, "deg", "one target per controlled joint");
+  angles.required = true;
+  return schema("pose", {time, angles,
+                         num("ramp", 0.5, "s", 0, 1e6,
+                             "the alphas blend from the previous pose's over this time")});
+}
+
+Schema make_control(const Schema& joint, const Schema& pose) {
+  return schema(
+      "control",
+      {objects("joints", joint, "the controlled joints, each moved by a pair of muscles"),
+       objects("poses", pose, "joint-angle targets in time order"),
+       positive("tolerance", 1.0, "deg", "every joint this close to its target"),
+       integer("max_iterations", 15, 1, 1000, "equilibria per pose after the first, at most"),
+       num("alpha_min", 0.3, "", 0, 1, "the most a controlled muscle contracts", true),
+       positive("settle_speed", 2e-3, "m/s", "an equilibrium: every vertex slower than this"),
+       integer("max_settle_steps", 600, 1, 1000000, "implicit steps per equilibrium, at most"),
+       num("damping", 10.0, "1/s", 0, 1e6,
+           "mass-proportional damping added while relaxing to an equilibrium")});
+}
+
 Schema make_transfer() {
   return schema("transfer",
                 {choice("scheme", "barycentric", {"barycentric", "average", "consistent"},
@@ -603,6 +642,8 @@ const Schema& scene_schema() {
                       contact = make_contact(), rigid = make_rigid(rigid_body, arena, contact);
   static const Schema snake = make_snake(), letters = make_letters(transfer, snake);
   static const Schema joint = make_joint(), bone = make_bone(box, joint);
+  static const Schema joint_control = make_joint_control(), pose = make_pose(),
+                      control = make_control(joint_control, pose);
   static const Schema integrator = make_integrator(),
                       outputs = make_outputs(figure, frames, timelapse, charts, figure1, vtk,
                                              camera, view);
@@ -618,6 +659,10 @@ const Schema& scene_schema() {
                            "rigid bones on joints; their vertices follow the joints (listed "
                            "parents first)"),
                    objects("splines", spline, "activation splines"),
+                   object("control", control,
+                          "3D: joint-angle targets held by the muscles (src3d/arm_control.hpp; "
+                          "none when absent)",
+                          nullptr),
                    object("integrator", integrator, "time integration"),
                    object("friction", friction,
                           "anisotropic ground friction on every vertex (regularised "

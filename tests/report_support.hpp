@@ -11,6 +11,7 @@ inline app::json comparable(app::json r) {
   for (const char* k : {"wall_time_s", "bind_s", "stage_ms", "rendering", "skipped", "vtk"})
     r.erase(k);
   if (r.contains("solver")) r["solver"].erase("ms_per_step");
+  if (r.contains("mesh")) r["mesh"].erase("seconds");
   return r;
 }
 
