@@ -22,7 +22,8 @@
 namespace {
 
 constexpr const char* kUsage =
-    "usage: actspline run SCENE.json [--out DIR] [--steps N] [--set /json/pointer=value ...]\n"
+    "usage: actspline run SCENE.json [--out DIR] [--steps N] [--threads N]\n"
+    "                     [--set /json/pointer=value ...]\n"
     "       actspline figure SCENE.json [--stage a|b|c|d|all] [--time T] [--format png|svg|pdf]\n"
     "                        [--size WxH] [--view AZ,EL[,persp|ortho]]\n"
     "                        [--look auto|surface|see-through|section]\n"
@@ -33,7 +34,8 @@ constexpr const char* kUsage =
     "\n"
     "run     runs a scene and writes DIR/report.json and DIR/state.json (DIR defaults to\n"
     "        out/<scene name>); --set overrides one scene value before validation, e.g.\n"
-    "        --set /splines/0/activation/alpha=0.8; --steps replaces duration / dt. It also\n"
+    "        --set /splines/0/activation/alpha=0.8; --steps replaces duration / dt; --threads\n"
+    "        sets /integrator/threads (element loops and BLAS; results do not depend on it). It also\n"
     "        draws what the scene's outputs ask for: figures at chosen times (DIR/figures/),\n"
     "        frames every k steps (DIR/frames/, DIR/flipbook.html, a video with ffmpeg),\n"
     "        a time-lapse (DIR/timelapse.png), Figure 1 (DIR/figure1.png), charts of the time\n"
@@ -102,6 +104,8 @@ SceneArgs parse_scene_args(int argc, char** argv, const char* command, Extra&& e
       args.out_dir = value("a directory");
     else if (a == "--set")
       args.sets.push_back(value("/json/pointer=value"));
+    else if (a == "--threads") // the scene's integrator/threads, validated with the scene
+      args.sets.push_back("/integrator/threads=" + value("a thread count"));
     else if (!a.empty() && a[0] == '-')
       return bool(extra(a, value));
     else if (args.scene_file.empty())

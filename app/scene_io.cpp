@@ -898,6 +898,7 @@ template <int D> LoadedScene<D> build_scene(const json& j, const std::string& fi
   sc.spec.newton_iterations = in["newton_iterations"];
   sc.spec.newton_tolerance = in["newton_tolerance"];
   sc.spec.static_iterations = in["static_iterations"];
+  sc.spec.threads = in["threads"];
   sc.spec.implicit_splines = in["implicit_splines"];
   sc.spec.spline_jacobian = in["spline_jacobian"] == "local"
                                 ? SimulationSpec<D>::SplineJacobian::Local
