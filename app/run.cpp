@@ -200,9 +200,14 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
   const auto t0 = Clock::now();
   auto last_print = t0;
   long unconverged = 0; // static steps whose Newton solve stopped at its iteration cap
+  double control_s = 0; // in the scene's controller (letters' poses, joint targets)
   try {
     for (long i = 0; i < steps && failure.empty(); ++i) {
-      if (scene.control) scene.control(sim);
+      if (scene.control) {
+        const auto tc = Clock::now();
+        scene.control(sim);
+        control_s += std::chrono::duration<double>(Clock::now() - tc).count();
+      }
       sim.step();
       if (scene.spec.integrator == Integrator::Static && !sim.last_solve().converged)
         ++unconverged;
@@ -236,9 +241,11 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
     stage_ms[kStageNames[s]] = tm.seconds[s] * per;
     accounted += tm.seconds[s];
   }
-  // "rest": everything in the loop that no stage claims (recording, progress, bookkeeping), but
-  // not rendering, which report["rendering"] times on its own.
-  stage_ms["rest"] = std::max(0.0, wall - accounted - renderer.loop_seconds()) * per;
+  // "control": the scene's controller between steps (the joint targets solve their poses in
+  // the first call). "rest": everything in the loop that no stage claims (recording, progress,
+  // bookkeeping), but not rendering, which report["rendering"] times on its own.
+  if (scene.control) stage_ms["control"] = control_s * per;
+  stage_ms["rest"] = std::max(0.0, wall - accounted - control_s - renderer.loop_seconds()) * per;
   report["stage_ms"] = stage_ms;
   report["solver"] = {{"factorizations", tm.factorizations},
                       {"solves", tm.solves},
