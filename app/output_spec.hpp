@@ -84,6 +84,8 @@ struct VtkOutput {
 struct ChartOutput {
   int every = 0; ///< sample every k steps; 0: no charts
   bool lengths = true, energies = true, momentum = true;
+  bool joints = true; ///< joint angles over time (scenes with bones)
+  bool alphas = true; ///< each spline's mean alpha over time
   std::string format = "png";
   int width = 900, height = 500;
 };

@@ -546,6 +546,40 @@ void OutputRenderer<D>::finish_charts(const Simulation<D>& sim, json& r, json& m
                          {"why", "the momentum is exactly zero at every sample: nothing to draw "
                                  "on a log scale"}});
   }
+  if (o.charts.joints && sim.skeleton()) {
+    // Each joint's angle: a hinge's, and the elevation of a bone that has an axis (a ball
+    // joint's arm above the horizontal).
+    std::vector<render::Line> lines;
+    const json& first = st.samples.front()["bones"];
+    for (size_t b = 0; b < first.size(); ++b) {
+      const std::string name = first[b]["name"];
+      const unsigned c = render::chart_colour(int(b));
+      for (const char* key : {"angle", "elevation"}) {
+        if (!first[b].contains(key) || first[b]["joint"] == "fixed") continue;
+        lines.push_back({name + (key[0] == 'a' ? ": hinge angle" : ": elevation"), t,
+                         series([&](const json& m) { return m["bones"][b][key].get<double>(); }),
+                         c, key[0] == 'e', false, true});
+      }
+    }
+    if (!lines.empty()) {
+      co.title = scene_.name + ": joint angles";
+      co.y_label = "angle [deg]";
+      co.log_y = false;
+      chart("joints", lines);
+    }
+  }
+  if (o.charts.alphas && n_splines > 0) {
+    std::vector<render::Line> lines;
+    for (int s = 0; s < n_splines; ++s)
+      lines.push_back({sim.splines()[s].name, t, series([&](const json& m) {
+                         return m["splines"][s]["alpha_mean"].get<double>();
+                       }),
+                       render::chart_colour(s), false, false, true});
+    co.title = scene_.name + ": contraction factor alpha (mean over each spline's segments)";
+    co.y_label = "alpha";
+    co.log_y = false;
+    chart("alphas", lines);
+  }
   r["charts"] = {{"samples", st.samples.size()}, {"every", o.charts.every}};
   ms["chart"] = mean(st.chart_ms);
   st.samples.clear();

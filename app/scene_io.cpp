@@ -487,6 +487,7 @@ template <int D> void read_outputs(const json& o, LoadedScene<D>& sc, const std:
     ChartOutput& ch = out.charts;
     ch.every = f["every"], ch.format = f["format"];
     ch.lengths = f["lengths"], ch.energies = f["energies"], ch.momentum = f["momentum"];
+    ch.joints = f["joints"], ch.alphas = f["alphas"];
     read_size(f, file, base + "/charts", false, ch.width, ch.height);
   }
   if (o.contains("figure1")) {
@@ -665,6 +666,9 @@ void read_control(const json& c, Scene<3>& sc, const std::string& file) {
             prev[size_t(s)] = r.alpha[size_t(s)];
           }
       }
+    } catch (const NumericalError& e) {
+      // A relaxation that went numerically wrong fails the run (exit status 3), saying where.
+      throw NumericalError(std::string("control (solving the poses): ") + e.what());
     } catch (const Error& e) {
       throw SceneError(file, "/control", e.what());
     }

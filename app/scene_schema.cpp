@@ -583,6 +583,10 @@ Schema make_charts() {
        boolean("energies", true, "charts/energies: kinetic, elastic and spline energy"),
        boolean("momentum", true,
                "charts/momentum: magnitudes of the linear and angular momentum (log scale)"),
+       boolean("joints", true,
+               "charts/joints: each joint's hinge angle and each bone's elevation (scenes with "
+               "bones)"),
+       boolean("alphas", true, "charts/alphas: each spline's mean contraction factor"),
        choice("format", "png", kFormats, "file format"),
        size(json::array({900, 500}), "each chart; height must be >= 64 here")});
 }
