@@ -282,6 +282,40 @@ TEST_CASE(
     for (auto& x : p) CHECK(std::isfinite(x.get<double>()));
 }
 
+TEST_CASE("a doubtful answer is a warning on the console and in the report") {
+  // (1) A spline whose radius catches too few vertices falls back to barycentric transfer; (2) a
+  // static solve capped at 1 Newton step on a nonlinear problem stops before converging.
+  json j = bar();
+  j["splines"][0]["transfer"] = json::parse(R"({"scheme": "consistent", "radius": 0.2})");
+  j["integrator"] = json::parse(R"({"type": "static", "dt": 0.1, "static_iterations": 1})");
+  j["material"]["model"] = "corotational";
+  j["duration"] = 0.2;
+  const std::string f = write("doubtful.json", j.dump());
+  const fs::path out = temp_dir() / "doubtful";
+  const Result r = run_cli("run " + f + " --out " + out.string());
+  CHECK(r.status == 0); // a warning, not a failure
+  const json rep = json::parse(slurp(out / "report.json"));
+  REQUIRE(rep["warnings"].is_array());
+  const int fallbacks = rep["splines"][0]["fallbacks"];
+  REQUIRE(fallbacks > 0);
+  const std::string name = rep["splines"][0]["name"];
+  const std::string w0 = "spline " + name + ": " + std::to_string(fallbacks) +
+                         " point(s) fell back to barycentric transfer (no neighbourhood within "
+                         "the radius)";
+  const std::string w1 =
+      "2 static step(s) stopped at 1 Newton iterations (integrator/static_iterations) before "
+      "converging";
+  CHECK(rep["warnings"] == json::array({w0, w1}));
+  CHECK(r.err.find("actspline: warning: " + f + ": " + w0 + "\n") != std::string::npos);
+  CHECK(r.err.find("actspline: warning: " + f + ": " + w1 + "\n") != std::string::npos);
+  // A clean run has none.
+  const Result c = run_cli("run " + write("clean.json", bar().dump()) + " --out " +
+                           (temp_dir() / "clean").string());
+  CHECK(c.status == 0);
+  CHECK(json::parse(slurp(temp_dir() / "clean" / "report.json"))["warnings"] == json::array());
+  CHECK(c.err.find("warning") == std::string::npos);
+}
+
 TEST_CASE("every lesson scene is valid") {
   int scenes = 0;
   for (auto& e : fs::recursive_directory_iterator(fs::path(ACTSPLINE_SOURCE_DIR) / "lessons")) {
