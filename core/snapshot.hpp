@@ -31,13 +31,17 @@ template <int D> struct SplineSnapshot {
 /// A rigid bone of a skeleton, as drawn: which vertices move with it, its surface, its joint.
 template <int D> struct BoneSnapshot {
   std::string name;
+  std::vector<int> elements;              ///< the elements that make up the bone
   std::vector<int> vertices;              ///< mesh vertices that move rigidly with the bone
   std::vector<std::array<int, D>> facets; ///< the bone region's boundary facets (outward)
   std::string joint;                      ///< fixed | free | ball | hinge
-  typename Simplex<D>::Vec pivot;         ///< joint centre now [m]
-  typename Simplex<D>::Vec axis;          ///< hinge axis now (unit; 3D hinges), else zero
-  typename Simplex<D>::Mat R;             ///< rotation from rest
-  typename Simplex<D>::Vec t;             ///< translation: x = R X + t for its vertices
+  typename Simplex<D>::Vec pivot = Simplex<D>::Vec::Zero();  ///< joint centre now [m]
+  typename Simplex<D>::Vec axis = Simplex<D>::Vec::Zero();   ///< hinge axis now (unit; 3D), else 0
+  typename Simplex<D>::Vec pivot0 = Simplex<D>::Vec::Zero(); ///< pivot at rest (stage a)
+  typename Simplex<D>::Vec axis0 = Simplex<D>::Vec::Zero();  ///< axis at rest
+  typename Simplex<D>::Mat R = Simplex<D>::Mat::Identity();  ///< rotation from rest
+  typename Simplex<D>::Vec t = Simplex<D>::Vec::Zero();      ///< translation: x = R X + t
+  int parent = -1; ///< index of the parent bone; -1: the world
 };
 
 template <int D> struct Snapshot {
@@ -50,10 +54,10 @@ template <int D> struct Snapshot {
   std::vector<std::array<int, D>> boundary; ///< boundary facets, oriented outwards
   double mean_edge = 0;                     ///< mean rest edge length [m]
   std::vector<SplineSnapshot<D>> splines;
-  Points F_act;                     ///< D x #V transferred force W^T f of the current state [N]
-  Eigen::VectorXd energy_density;   ///< per element [J/m^3]
-  std::vector<Outline<D>> outlines; ///< rigid walls, obstacles and props (force fields)
-  std::vector<BoneSnapshot<D>> bones;
+  Points F_act;                       ///< D x #V transferred force W^T f of the current state [N]
+  Eigen::VectorXd energy_density;     ///< per element [J/m^3]
+  std::vector<Outline<D>> outlines;   ///< rigid walls, obstacles and props (force fields)
+  std::vector<BoneSnapshot<D>> bones; ///< the skeleton's bones (empty without one)
 };
 
 /// Copies the current state of `sim`. The spline forces are evaluated at the current positions,

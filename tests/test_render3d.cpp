@@ -619,3 +619,68 @@ TEST_CASE("Figure 1: moments side by side under one camera, the contracted one s
   CHECK(wb > 200);
   CHECK(wa > wb + 10); // ~5% shorter over ~450 px
 }
+
+TEST_CASE("bones: the core fills them in the snapshot, closed, outward and where the joints are") {
+  app::json j = cylinder_scene();
+  j["gravity"] = {0, -9.81, 0};
+  j["pins"] = app::json::parse(R"([{ "box": { "min": [-1, -1, -1], "max": [0.001, 1, 1] } }])");
+  j["bones"] = app::json::parse(R"([
+    { "name": "upper", "box": { "min": [0.1, -0.04, -0.04], "max": [0.4, 0.04, 0.04] },
+      "joint": { "type": "ball", "pivot": [0.02, 0, 0] } },
+    { "name": "lower", "parent": "upper",
+      "box": { "min": [0.6, -0.04, -0.04], "max": [0.9, 0.04, 0.04] },
+      "joint": { "type": "hinge", "pivot": [0.5, 0, 0], "axis": [0, 0, 1] } } ])");
+  const Run3 r(100, j);
+  const Snapshot<3> s = r.snap();
+  const Skeleton<3>& sk = *r.sim.skeleton();
+  REQUIRE(s.bones.size() == 2);
+  CHECK(s.bones[0].name == "upper");
+  CHECK(s.bones[0].joint == "ball");
+  CHECK(s.bones[1].joint == "hinge");
+  CHECK(s.bones[1].parent == 0);
+  CHECK(r.sim.max_displacement() > 0.01); // it swung: the transforms are not the identity
+  for (int b = 0; b < 2; ++b) {
+    const auto& bs = s.bones[b];
+    INFO("bone " << bs.name);
+    CHECK(bs.elements == sk.spec(b).elements);
+    CHECK(bs.vertices == sk.vertices(b));
+    CHECK((bs.pivot - sk.pivot(b)).norm() < 1e-12);
+    CHECK((bs.axis - sk.hinge_axis(b)).norm() < 1e-12);
+    CHECK((bs.pivot0 - sk.spec(b).joint.pivot).norm() < 1e-9); // stage a draws it there
+    for (int v : bs.vertices)
+      CHECK((Vec3(s.x.col(v)) - (bs.R * Vec3(s.X0.col(v)) + bs.t)).norm() < 1e-9);
+    // Closed: every edge of the facets is used twice, once in each direction.
+    std::map<std::pair<int, int>, int> directed;
+    for (const auto& f : bs.facets)
+      for (int k = 0; k < 3; ++k) ++directed[{f[k], f[(k + 1) % 3]}];
+    REQUIRE(!bs.facets.empty());
+    bool closed = true;
+    for (const auto& [e, n] : directed)
+      closed = closed && n == 1 && directed.count({e.second, e.first}) == 1;
+    CHECK(closed);
+    // Outward: the divergence theorem gives the region's volume, positive, now and at rest.
+    double vol = 0, vol0 = 0, tets = 0;
+    for (const auto& f : bs.facets) {
+      const Vec3 a = s.x.col(f[0]), bb = s.x.col(f[1]), c = s.x.col(f[2]);
+      const Vec3 a0 = s.X0.col(f[0]), b0 = s.X0.col(f[1]), c0 = s.X0.col(f[2]);
+      vol += a.dot(bb.cross(c)) / 6, vol0 += a0.dot(b0.cross(c0)) / 6;
+    }
+    for (int e : bs.elements) {
+      Eigen::Matrix<double, 3, 4> Xe;
+      for (int k = 0; k < 4; ++k) Xe.col(k) = s.X0.col(s.T(k, e));
+      tets += Mesh<3>::signed_measure(Xe);
+    }
+    CHECK(vol0 == doctest::Approx(tets).epsilon(1e-9));
+    CHECK(vol == doctest::Approx(tets).epsilon(1e-9)); // rigid
+  }
+  // Drawn: the hinge's joint dot where the projector puts the pivot, in stage b (see-through).
+  render::FigureOptions opt;
+  opt.width = 900;
+  opt.camera.azimuth = 0, opt.camera.elevation = 0;
+  const auto P = render::stage_projector(s, render::Stage::Forces, opt);
+  render::render_figure(s, render::Stage::Forces, opt, out("real_bones.png"));
+  const Image im(out("real_bones.png"));
+  REQUIRE(im.ok());
+  const Vec3 pv = P.project(s.bones[1].pivot);
+  CHECK(colour_near(im, pv.x(), pv.y(), 1, 0x333333, 12));
+}
