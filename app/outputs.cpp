@@ -66,7 +66,7 @@ template <int D> void strip(Snapshot<D>& s) {
     sp.W = RowOperator<D>{};
     sp.control.clear();
   }
-  for (auto& b : s.bones) b.vertices.clear(), b.facets.clear();
+  for (auto& b : s.bones) b.elements.clear(), b.vertices.clear(), b.facets.clear();
 }
 
 template <int D> Snapshot<D> restored(const Snapshot<D>& s, const Snapshot<D>& base) {
@@ -79,7 +79,8 @@ template <int D> Snapshot<D> restored(const Snapshot<D>& s, const Snapshot<D>& b
     r.splines[i].control = base.splines[i].control;
   }
   for (size_t i = 0; i < r.bones.size() && i < base.bones.size(); ++i)
-    r.bones[i].vertices = base.bones[i].vertices, r.bones[i].facets = base.bones[i].facets;
+    r.bones[i].elements = base.bones[i].elements, r.bones[i].vertices = base.bones[i].vertices,
+    r.bones[i].facets = base.bones[i].facets;
   return r;
 }
 
@@ -358,9 +359,12 @@ template <int D> void OutputRenderer<D>::finish_frames(json& r, json& ms, json& 
   auto opt = sized(view_options(o, o.frames.look, o.camera), o.frames.format, o.frames.width,
                    o.frames.height);
   share_box(st.frames, opt);
+  // 3D: the largest of the frames' 99th percentiles (render::energy_top), so that the few
+  // extreme elements of one frame do not darken every other.
   for (const auto& f : st.frames)
     if (f.energy_density.size() > 0)
-      opt.energy_max = std::max(opt.energy_max, f.energy_density.maxCoeff());
+      opt.energy_max = std::max(opt.energy_max, D == 3 ? render::energy_top(f.energy_density)
+                                                       : f.energy_density.maxCoeff());
   const render::Stage stage = render::parse_stage(o.frames.stage);
   opt.height = render::figure_size(st.frames.front(), stage, opt).second;
   std::vector<std::string> pngs;

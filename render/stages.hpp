@@ -63,6 +63,10 @@ struct FigureOptions {
 /// control points.
 std::array<double, 4> world_bounds(const Snapshot2& s);
 
+/// A top for the 3D energy colour bar of densities `e` that a few extreme elements (at a pin's
+/// edge, next to a joint) do not set: their 99th percentile, or the largest where that is zero.
+double energy_top(const Eigen::VectorXd& e);
+
 /// How arrow lengths follow forces: L(f) = L_max log10(1 + |f|/f0) / log10(1 + f_max/f0) pixels,
 /// with f0 = f_max 10^-decades. A force 10^k times smaller than the largest is still drawn with
 /// (decades - k)/decades of the largest length, roughly, so forces over `decades` orders of

@@ -85,8 +85,14 @@ Look look_of(Stage st, const FigureOptions& o) {
   return o.look;
 }
 
+// The top of the energy bar: the options' (one for all frames of an animation), else the
+// snapshot's 99th percentile (energy_top).
 double energy_max(const Snap3& s, const FigureOptions& opt) {
   if (opt.energy_max > 0) return opt.energy_max;
+  return energy_top(s.energy_density);
+}
+
+double energy_largest(const Snap3& s) {
   return s.energy_density.size() > 0 ? s.energy_density.maxCoeff() : 0.0;
 }
 
@@ -323,6 +329,15 @@ void spline_by_alpha(Canvas& c, const Projector& P, const SplineSnapshot<3>& sp,
   }
 }
 
+// A spline inside a see-through body: a dark casing under the segments coloured by alpha, so
+// that the neutral grey of alpha = 1 still reads against the pale surface in front of it.
+void spline_cased(Canvas& c, const Projector& P, const SplineSnapshot<3>& sp, double range,
+                  double u) {
+  polyline3(c, P, sp.p);
+  c.stroke(hex(0x3A3A3A), 1.0, 5.0 * u);
+  spline_by_alpha(c, P, sp, range, 3.2 * u);
+}
+
 // The spline over everything (x-ray): a white halo, then the segments coloured by alpha.
 void spline_on_top(Canvas& c, const Projector& P, const SplineSnapshot<3>& sp, double range,
                    double u) {
@@ -376,13 +391,15 @@ void draw_bones(Canvas& c, const Projector& P, const Snap3& s, const Points3& X,
   }
 }
 
-// Joint centres (a dot) and hinge axes (dashed), over everything else.
-void joint_marks(Canvas& c, const Projector& P, const Snap3& s, double u) {
+// Joint centres (a dot) and hinge axes (dashed), over everything else; `rest`: where they are
+// at rest (stage a draws the rest shape).
+void joint_marks(Canvas& c, const Projector& P, const Snap3& s, double u, bool rest = false) {
+  const double h = 0.06 * world_bounds(s).radius();
   for (const auto& b : s.bones) {
-    const Vec3 pv = P.project(b.pivot);
-    if (b.axis.norm() > 0) {
-      const double h = 0.06 * world_bounds(s).radius();
-      line3(c, P, b.pivot - h * b.axis, b.pivot + h * b.axis);
+    const Vec3 pivot = rest ? b.pivot0 : b.pivot, axis = rest ? b.axis0 : b.axis;
+    const Vec3 pv = P.project(pivot);
+    if (axis.norm() > 0) {
+      line3(c, P, pivot - h * axis, pivot + h * axis);
       c.stroke(hex(0x333333), 1.0, 1.4 * u, false, 3 * u);
     }
     if (b.joint != "fixed" && b.joint != "free") {
@@ -411,13 +428,13 @@ Legend::Swatch point_swatch(double u) {
   };
 }
 
+// halo: the light halo of a spline drawn over an opaque body; else the dark casing of one
+// inside a see-through body (spline_cased).
 Legend::Swatch alpha_line_swatch(double range, double u, bool halo) {
   return [=](Canvas& c, double x, double y) {
-    if (halo) {
-      c.move_to(x + 1 * u, y);
-      c.line_to(x + 19 * u, y);
-      c.stroke(hex(0xCCCCCC), 1.0, 5.5 * u);
-    }
+    c.move_to(x + 1 * u, y);
+    c.line_to(x + 19 * u, y);
+    c.stroke(hex(halo ? 0xCCCCCC : 0x3A3A3A), 1.0, (halo ? 5.5 : 5.0) * u);
     c.move_to(x + 1 * u, y);
     c.line_to(x + 10 * u, y);
     c.stroke(alpha_colour(1 - range, range), 1.0, 3.5 * u);
@@ -461,13 +478,13 @@ Legend::Widget alpha_widget(double range, double u, double width) {
   return w;
 }
 
-Legend::Widget energy_widget(double emax, double u, double width) {
+Legend::Widget energy_widget(double emax, double largest, double u, double width) {
   const double k = kBarSize / 10;
   Legend::Widget w;
   w.w = width;
   w.h = 14 * u * k + 10 * u + 14 * u * k;
   w.draw = [=](Canvas& c, double x, double y) {
-    energy_bar(c, x, y + 13 * u * k, width, 10 * u, emax, u, kBarSize);
+    energy_bar(c, x, y + 13 * u * k, width, 10 * u, emax, u, kBarSize, largest);
   };
   return w;
 }
@@ -538,8 +555,14 @@ void Plan::build_legend(double panel_w) {
         (look == Look::SeeThrough ? body_see : body_opaque) +
             (mesh_lines ? "; thin lines: the surface's triangles" : ""));
   };
+  // Bones show through a see-through body and where a section cuts them; an opaque surface
+  // hides them.
   auto bones_item = [&] {
-    if (!s.bones.empty())
+    if (s.bones.empty() || look == Look::Surface) return;
+    if (look == Look::Section)
+      legend.item(rect_swatch(hex(kBoneColour), 1.0, hex(kBoundary), u),
+                  "bone, where the plane cuts it (rigid: no strain energy)");
+    else
       legend.item(bone_swatch(u), "bones (rigid); dot: joint centre, dashed: hinge axis");
   };
   switch (stage) {
@@ -637,9 +660,14 @@ void Plan::build_legend(double panel_w) {
     // Two bars side by side where they fit at a readable width.
     const double two = std::max(std::min(bar_w, (lw - 24 * u) / 2), 200 * u);
     std::vector<Legend::Widget> w;
-    if (energy) w.push_back(energy_widget(emax, u, two));
+    if (energy) w.push_back(energy_widget(emax, energy_largest(s), u, two));
     w.push_back(alpha_widget(range, u, energy ? two : bar_w));
     legend.widgets(w);
+    if (energy && energy_largest(s) > emax)
+      legend.text("energy colours: the bar ends at " +
+                  std::string(opt.energy_max > 0 ? "the animation's" : "this moment's") +
+                  " 99th percentile of the elements' densities; the 1% above it, up to " +
+                  num(energy_largest(s)) + " J/m^3, take its top colour");
     legend.item(look == Look::SeeThrough ? rect_swatch(hex(0xFFFFFF), 1.0, hex(0x8C8C8C), u, 3)
                                          : rect_swatch(hex(kGhostColour), 1.0, hex(0x8C8C8C), u, 3),
                 look == Look::SeeThrough ? "rest shape (ghost): its outline, dashed"
@@ -834,7 +862,7 @@ void stage_binding(Canvas& c, const Projector& Pj, const Surface& S, const Plan&
       c.fill(hex(kPointPalette[colour_index++ % kPalette]), 1.0, true);
       c.stroke(hex(kSpline), 1.0, 1.0 * u);
     }
-  joint_marks(c, Pj, s, u);
+  joint_marks(c, Pj, s, u, true);
 }
 
 void stage_forces(Canvas& c, const Projector& Pj, const Surface& S, const Plan& P) {
@@ -842,7 +870,7 @@ void stage_forces(Canvas& c, const Projector& Pj, const Surface& S, const Plan& 
   const double u = P.m.u;
   body_with(c, Pj, S, s.x, P, false, [&] {
     draw_bones(c, Pj, s, s.x, u, P.opt.feature_angle);
-    for (const auto& sp : s.splines) spline_by_alpha(c, Pj, sp, P.range, 3.5 * u);
+    for (const auto& sp : s.splines) spline_cased(c, Pj, sp, P.range, u);
   });
   for (const auto& sp : s.splines) spline_points(c, Pj, sp.p, 0.8 * u);
   for (const auto& sp : s.splines) force_arrows(c, Pj, sp.p, sp.f, P.arrows, u, hex(kArrowColour));
@@ -891,10 +919,15 @@ void stage_update(Canvas& c, const Projector& Pj, const Surface& S, const Plan& 
   const Snap3& s = P.s;
   const double u = P.m.u;
   const Clip clip = P.look == Look::Section ? section_clip(s, P.opt, Pj) : Clip{};
-  auto face_colour = [&](int f) {
-    const int e = S.element[f];
+  std::vector<char> bone(s.T.cols(), 0);
+  for (const auto& b : s.bones)
+    for (int e : b.elements)
+      if (e >= 0 && e < int(bone.size())) bone[e] = 1;
+  auto element_colour = [&](int e) {
+    if (e >= 0 && bone[e]) return hex(kBoneColour);
     return P.energy && e >= 0 ? energy_colour(s.energy_density[e], P.emax) : hex(0x56B4E9);
   };
+  auto face_colour = [&](int f) { return element_colour(S.element[f]); };
   // The ghost of the rest shape.
   {
     BodyPainter ghost(c, Pj, S, s.X0, u, P.opt.feature_angle, clip);
@@ -943,7 +976,7 @@ void stage_update(Canvas& c, const Projector& Pj, const Surface& S, const Plan& 
   body.draw(st, [&] {
     if (P.look != Look::SeeThrough) return;
     draw_bones(c, Pj, s, s.x, u, P.opt.feature_angle);
-    for (const auto& sp : s.splines) spline_by_alpha(c, Pj, sp, P.range, 3.5 * u);
+    for (const auto& sp : s.splines) spline_cased(c, Pj, sp, P.range, u);
   });
   if (P.look == Look::Section) {
     // The cut: each cut tetrahedron's cross-section filled by its energy density (unshaded, so
@@ -957,7 +990,7 @@ void stage_update(Canvas& c, const Projector& Pj, const Surface& S, const Plan& 
         const Vec3 d = Pj.project(cp.p[k]);
         f.xy[2 * k] = d.x(), f.xy[2 * k + 1] = d.y();
       }
-      f.colour = P.energy ? energy_colour(s.energy_density[cp.element], P.emax) : hex(0x56B4E9);
+      f.colour = element_colour(cp.element);
       faces.push_back(f);
     }
     const bool png = c.format() == Format::Png;
@@ -1318,7 +1351,7 @@ void render_moments(const std::vector<Snapshot<3>>& moments, const FigureOptions
     st.shade = 0.85;
     auto interior = [&] {
       draw_bones(c, Pj, view, s.x, pm.u, o.feature_angle);
-      for (const auto& sp : s.splines) spline_by_alpha(c, Pj, sp, range, 3.5 * pm.u);
+      for (const auto& sp : s.splines) spline_cased(c, Pj, sp, range, pm.u);
     };
     if (look == Look::SeeThrough) {
       st.back = true;

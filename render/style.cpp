@@ -1,5 +1,7 @@
 #include "render/style.hpp"
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <vector>
 
@@ -86,7 +88,7 @@ void alpha_bar(Canvas& c, double x, double y, double w, double h, double range, 
 }
 
 void energy_bar(Canvas& c, double x, double y, double w, double h, double emax, double u,
-                double size) {
+                double size, double largest) {
   const double s = size * u, k = size / 10;
   std::vector<std::pair<double, Rgb>> stops;
   for (int i = 0; i <= 10; ++i) stops.push_back({i / 10.0, viridis(i / 10.0)});
@@ -94,7 +96,16 @@ void energy_bar(Canvas& c, double x, double y, double w, double h, double emax, 
   c.text(x + w / 2, y - 4 * u * k, "strain-energy density [J/m^3], sqrt scale", 1.05 * s, 0.5);
   c.text(x, y + h + 12 * u * k, "0", s, 0.0);
   c.text(x + w / 4, y + h + 12 * u * k, num(emax / 16), s, 0.5);
-  c.text(x + w, y + h + 12 * u * k, num(emax), s, 1.0);
+  c.text(x + w, y + h + 12 * u * k, (largest > emax ? "≥ " : "") + num(emax), s, 1.0);
+}
+
+double energy_top(const Eigen::VectorXd& e) {
+  if (e.size() == 0) return 0;
+  std::vector<double> v(e.data(), e.data() + e.size());
+  const size_t k = std::min(v.size() - 1, size_t(std::floor(0.99 * double(v.size() - 1))));
+  std::nth_element(v.begin(), v.begin() + std::ptrdiff_t(k), v.end());
+  const double p = v[k];
+  return p > 0 ? p : e.maxCoeff();
 }
 
 } // namespace actspline::render

@@ -68,8 +68,9 @@ void arrow_scale_bar(Canvas& c, double x, double y, const ArrowScale& a, double 
 /// The alpha colour bar, `w` x `h` at (x, y), with its title above and labels below in `size`.
 void alpha_bar(Canvas& c, double x, double y, double w, double h, double range, double u,
                double size = 10);
-/// The energy colour bar (viridis, sqrt scale up to emax), title above and labels below.
+/// The energy colour bar (viridis, sqrt scale up to emax), title above and labels below; with
+/// `largest` > emax the top label reads ">= emax" (densities above it take the top colour).
 void energy_bar(Canvas& c, double x, double y, double w, double h, double emax, double u,
-                double size = 10);
+                double size = 10, double largest = 0);
 
 } // namespace actspline::render
