@@ -359,12 +359,21 @@ template <int D> void OutputRenderer<D>::finish_frames(json& r, json& ms, json& 
   auto opt = sized(view_options(o, o.frames.look, o.camera), o.frames.format, o.frames.width,
                    o.frames.height);
   share_box(st.frames, opt);
-  // 3D: the largest of the frames' 99th percentiles (render::energy_top), so that the few
-  // extreme elements of one frame do not darken every other.
-  for (const auto& f : st.frames)
-    if (f.energy_density.size() > 0)
-      opt.energy_max = std::max(opt.energy_max, D == 3 ? render::energy_top(f.energy_density)
-                                                       : f.energy_density.maxCoeff());
+  // 3D: the 99th percentile of every frame's elements together (render::energy_top), so that
+  // the few extreme elements of one frame do not darken every other.
+  if constexpr (D == 3) {
+    Eigen::Index n = 0;
+    for (const auto& f : st.frames) n += f.energy_density.size();
+    Eigen::VectorXd all(n);
+    n = 0;
+    for (const auto& f : st.frames)
+      all.segment(n, f.energy_density.size()) = f.energy_density, n += f.energy_density.size();
+    opt.energy_max = render::energy_top(all);
+  } else {
+    for (const auto& f : st.frames)
+      if (f.energy_density.size() > 0)
+        opt.energy_max = std::max(opt.energy_max, f.energy_density.maxCoeff());
+  }
   const render::Stage stage = render::parse_stage(o.frames.stage);
   opt.height = render::figure_size(st.frames.front(), stage, opt).second;
   std::vector<std::string> pngs;

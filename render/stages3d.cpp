@@ -666,7 +666,7 @@ void Plan::build_legend(double panel_w) {
     if (energy && energy_largest(s) > emax)
       legend.text("energy colours: the bar ends at " +
                   std::string(opt.energy_max > 0 ? "the animation's" : "this moment's") +
-                  " 99th percentile of the elements' densities; the 1% above it, up to " +
+                  " 99th percentile of the elements' densities; those above it, up to " +
                   num(energy_largest(s)) + " J/m^3, take its top colour");
     legend.item(look == Look::SeeThrough ? rect_swatch(hex(0xFFFFFF), 1.0, hex(0x8C8C8C), u, 3)
                                          : rect_swatch(hex(kGhostColour), 1.0, hex(0x8C8C8C), u, 3),

@@ -52,7 +52,7 @@ void render_moments(const std::vector<Snapshot<3>>& moments, const FigureOptions
 
 /// The colours the 3D figures use for the body and bones (0xRRGGBB).
 inline constexpr unsigned kBodyColour = 0xC4D3E0; ///< see-through surface (light steel blue)
-inline constexpr unsigned kSkinColour = 0xE8C39E; ///< Figure 1's body
+inline constexpr unsigned kSkinColour = 0xEDBBA8; ///< Figure 1's body (rose: bones show)
 inline constexpr unsigned kBoneColour = 0xE6D3A3; ///< bones (bone beige)
 
 } // namespace actspline::render

@@ -608,7 +608,7 @@ TEST_CASE("Figure 1: moments side by side under one camera, the contracted one s
     int lo = -1, hi = -1;
     for (int y = im.height() / 4; y < im.height() * 3 / 4; y += 3)
       for (int x = x0; x < x1; ++x)
-        if (near(im.at(x, y), 0xE8C39E, 60) && !near(im.at(x, y), 0xFFFFFF, 20)) {
+        if (near(im.at(x, y), render::kSkinColour, 60) && !near(im.at(x, y), 0xFFFFFF, 20)) {
           if (lo < 0 || x < lo) lo = x;
           if (x > hi) hi = x;
         }
