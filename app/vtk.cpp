@@ -96,6 +96,13 @@ void write_vtu(const std::string& path, const Snapshot<D>& s, const typename Sim
     data_array(os, "Float64", "energy_density", 1, e, ascii);
   }
   data_array(os, "UInt8", "inverted", 1, inverted_flags(s), ascii);
+  if (!s.bones.empty()) { // which bone each element is part of, -1 for tissue
+    std::vector<std::int32_t> bone(ne, -1);
+    for (size_t b = 0; b < s.bones.size(); ++b)
+      for (int e : s.bones[b].elements)
+        if (e >= 0 && e < ne) bone[e] = std::int32_t(b);
+    data_array(os, "Int32", "bone", 1, bone, ascii);
+  }
   os << "      </CellData>\n      <Points>\n";
   data_array(os, "Float64", "", 3, tuples3(s.x), ascii);
   os << "      </Points>\n      <Cells>\n";

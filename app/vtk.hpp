@@ -4,7 +4,8 @@
 //   DIR/vtk/body_NNNNN.vtu     UnstructuredGrid: current positions, tetrahedra (triangles in
 //                              2D, z = 0), point data displacement x - X0 [m], velocity [m/s],
 //                              activation_force W^T f [N]; cell data energy_density [J/m^3],
-//                              inverted (1 where det F <= 0).
+//                              inverted (1 where det F <= 0), and with a skeleton bone (the
+//                              index of the bone an element is part of, -1 for tissue).
 //   DIR/vtk/splines_NNNNN.vtp  PolyData: the spline points p = B x, one line cell per segment;
 //                              point data force f_i [N] (eq. 6); cell data alpha and spline (its
 //                              index in the scene).

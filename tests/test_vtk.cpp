@@ -256,3 +256,40 @@ TEST_CASE("inverted flags: the elements the core counts as inverted (det F <= 0)
     if (to.x() > 2) CHECK(n > 0);
   }
 }
+
+TEST_CASE("vtk: with bones, VTK reads a bone array that marks each bone's elements") {
+  if (!have_vtk()) {
+    WARN_MESSAGE(false, "skipped: /usr/bin/python3 cannot import vtkmodules");
+    return;
+  }
+  const fs::path dir = temp_dir() / "bones";
+  app::json j = cylinder("base64", 10);
+  j["bones"] = app::json::parse(R"([
+    { "name": "core", "box": { "min": [0.3, -1, -1], "max": [0.7, 1, 1] },
+      "joint": { "type": "free" } } ])");
+  app::resolve(j, "cyl.json");
+  const app::LoadedScene<3> scene = app::build_scene<3>(j, "cyl.json");
+  app::RunOptions o;
+  o.out_dir = dir.string(), o.steps = 10;
+  app::run<3>(scene, "cyl.json", o);
+  const app::json r = read_back(dir, R"(
+g, e = grid(pvd('body.pvd')[-1][1])
+cd = g.GetCellData()
+out['errors'] = e
+out['arrays'] = sorted(cd.GetArrayName(i) for i in range(cd.GetNumberOfArrays()))
+out['bone'] = [cd.GetArray('bone').GetValue(i) for i in range(g.GetNumberOfCells())]
+)");
+  CHECK(r["errors"] == 0);
+  CHECK(r["arrays"] == app::json::array({"bone", "energy_density", "inverted"}));
+  const auto& bones = scene.spec.bones;
+  REQUIRE(bones.size() == 1);
+  std::vector<int> want(scene.mesh->n_elements(), -1);
+  for (int e : bones[0].elements) want[e] = 0;
+  REQUIRE(r["bone"].size() == want.size());
+  int n = 0;
+  for (size_t e = 0; e < want.size(); ++e) {
+    CHECK(r["bone"][e].get<int>() == want[e]);
+    n += want[e] == 0;
+  }
+  CHECK(n > 0);
+}
