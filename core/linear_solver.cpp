@@ -16,10 +16,12 @@ struct LinearSolver::Impl {
   cholmod_common common;
   cholmod_factor* L = nullptr;
   cholmod_dense *X = nullptr, *Y = nullptr, *E = nullptr;
+  size_t y_rows = 0; // rows of the Y we allocated for simplicial solves (0: none)
   bool started = false;
   // Eigen's solvers.
   Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Upper> ldlt;
   Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
+  Eigen::VectorXd tmp, d; // an Eigen LDL^T solve's permuted solution; the factor's D
   bool analysed = false;
 
   ~Impl() {
@@ -82,6 +84,7 @@ bool LinearSolver::factorize(const Eigen::SparseMatrix<double>& A) {
     if (!m.analysed) m.ldlt.analyzePattern(A), m.analysed = true;
     m.ldlt.factorize(A);
     factored_ = m.ldlt.info() == Eigen::Success;
+    if (factored_) m.d = m.ldlt.vectorD();
     break;
   case Kind::LU:
     if (!m.analysed) m.lu.analyzePattern(A), m.analysed = true;
@@ -105,16 +108,68 @@ void LinearSolver::solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
     B.x = const_cast<double*>(b.data());
     B.xtype = CHOLMOD_REAL;
     B.dtype = CHOLMOD_DOUBLE;
-    // cholmod_solve2 keeps X, Y and E between calls: no allocation after the first solve.
+    // cholmod_solve2 keeps X, Y and E between calls, but reallocates one whose header does not
+    // have the size it asks for. Its simplicial solve (SuiteSparse 5) asks for Y of 4 x n
+    // (right-hand sides four at a time) and then shrinks Y's header to the columns it used
+    // (1 x n): the next call would free Y and allocate it again. So Y is ours: 4 x n, its
+    // header restored before every call (the storage stays 4 n doubles). The supernodal solve
+    // keeps Y at n x 1 and E at 1 x maxesize, which need no help. tests/test_alloc.cpp checks
+    // that no solve allocates.
+    const size_t n = size_t(b.size());
+    if (!m.L->is_super) {
+      if (!m.Y || m.y_rows == 0) {
+        if (m.Y) cholmod_free_dense(&m.Y, &m.common);
+        m.y_rows = 4;
+        m.Y = cholmod_allocate_dense(m.y_rows, n, m.y_rows, CHOLMOD_REAL, &m.common);
+        if (!m.Y) throw std::runtime_error("CHOLMOD solve: out of memory");
+      }
+      m.Y->nrow = m.y_rows, m.Y->ncol = n, m.Y->d = m.y_rows, m.Y->nzmax = m.y_rows * n;
+    } else if (m.y_rows != 0) {
+      cholmod_free_dense(&m.Y, &m.common); // a supernodal factor: CHOLMOD's own Y
+      m.y_rows = 0;
+    }
     if (!cholmod_solve2(CHOLMOD_A, m.L, &B, nullptr, &m.X, nullptr, &m.Y, &m.E, &m.common))
       throw std::runtime_error("CHOLMOD solve failed");
     const double* xs = static_cast<const double*>(m.X->x);
     for (Eigen::Index i = 0; i < b.size(); ++i) x[i] = xs[i];
     break;
   }
-  case Kind::EigenLDLT:
-    x = m.ldlt.solve(b);
+  case Kind::EigenLDLT: {
+    // SimplicialLDLT::solve without its allocations (Eigen allocates two vectors in it, one of
+    // them the mask of its final in-place permutation): x = P b, the unit lower solve, D^-1,
+    // the unit upper (L^T) solve, x = P^-1 y, in the same operations and order as Eigen's
+    // sparse triangular solves (so the same result to the bit).
+    const auto& f = m.ldlt;
+    const auto& L = f.matrixL().nestedExpression(); // column-major, unit diagonal not stored
+    const int n = int(b.size());
+    const int* outer = L.outerIndexPtr();
+    const int* inner = L.innerIndexPtr();
+    const double* val = L.valuePtr();
+    const int* P = f.permutationP().size() > 0 ? f.permutationP().indices().data() : nullptr;
+    auto& y = m.tmp;
+    y.resize(n);
+    for (int i = 0; i < n; ++i) y[P ? P[i] : i] = b[i];
+    for (int j = 0; j < n; ++j) { // L y = y, by columns
+      const double t = y[j];
+      if (t == 0) continue;
+      int k = outer[j];
+      while (k < outer[j + 1] && inner[k] < j) ++k;
+      if (k < outer[j + 1] && inner[k] == j) ++k;
+      for (; k < outer[j + 1]; ++k) y[inner[k]] -= t * val[k];
+    }
+    const auto& d = m.d; // f.vectorD() returns a copy: kept from the factorisation
+    for (int i = 0; i < n; ++i) y[i] = (1.0 / d[i]) * y[i];
+    for (int i = n - 1; i >= 0; --i) { // L^T y = y: row i of L^T is column i of L
+      double t = y[i];
+      int k = outer[i];
+      while (k < outer[i + 1] && inner[k] < i) ++k;
+      if (k < outer[i + 1] && inner[k] == i) ++k;
+      for (; k < outer[i + 1]; ++k) t -= val[k] * y[inner[k]];
+      y[i] = t;
+    }
+    for (int i = 0; i < n; ++i) x[i] = y[P ? P[i] : i]; // x = P^-1 y
     break;
+  }
   case Kind::LU:
     x = m.lu.solve(b);
     break;
