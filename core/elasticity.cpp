@@ -228,29 +228,63 @@ void Elasticity<D>::pass(const Points& X, const std::vector<int>& elements, cons
   const auto& T = mesh_->elements();
   const bool kv = out.V && out.kv_scale != 0;
   const bool hessian = bool(out.stiffness) || kv;
-  Local L;
-  typename S::Blocks K;
-  Eigen::Matrix<double, D, D + 1> f;
-  for (int k = 0; k < int(elements.size()); ++k) {
+  const int n = int(elements.size());
+  using Forces = Eigen::Matrix<double, D, D + 1>;
+  // Element k alone: its energy, rotation, force columns f and stiffness blocks K.
+  auto element = [&](int k, Local& L, Forces& f, typename S::Blocks& K, double& energy) {
     const int e = elements[k];
     evaluate(e, X, hessian, L, out.warm ? &out.rotations[k] : nullptr);
-    if (out.energy) *out.energy += w_[e] * L.psi;
+    energy = w_[e] * L.psi;
     if (out.rotations)
       out.rotations[k] = model_ == ElasticModel::NeoHookean ? S::Mat::Identity() : L.R;
     if (out.forces) {
       f.noalias() = -w_[e] * L.P * G_[e];
       if (kv) {
-        Eigen::Matrix<double, D, D + 1> g;
+        Forces g;
         stiffness_product(e, L, *out.V, g);
         f -= out.kv_scale * g;
       }
-      for (int a = 0; a <= D; ++a) out.forces->col(T(a, e)) += f.col(a);
     }
-    if (out.stiffness) {
-      blocks(e, L, K);
-      out.stiffness(k, K);
+    if (out.stiffness) blocks(e, L, K);
+  };
+  // The sums over elements, in element order.
+  auto gather = [&](int k, const Forces& f, const typename S::Blocks& K, double energy) {
+    if (out.energy) *out.energy += energy;
+    if (out.forces)
+      for (int a = 0; a <= D; ++a) out.forces->col(T(a, elements[k])) += f.col(a);
+    if (out.stiffness) out.stiffness(k, K);
+  };
+  if (out.threads <= 1 || !out.work || n < 4 * out.threads) {
+    Local L;
+    typename S::Blocks K{}; // (read only when computed)
+    Forces f = Forces::Zero();
+    double energy = 0;
+    for (int k = 0; k < n; ++k) {
+      element(k, L, f, K, energy);
+      gather(k, f, K, energy);
     }
+    return;
   }
+  // In parallel: per-element results into per-element storage, then the same gather.
+  Workspace& w = *out.work;
+  if (out.forces && int(w.f.size()) < n) w.f.resize(size_t(n));
+  if (out.stiffness && int(w.K.size()) < n) w.K.resize(size_t(n));
+  if (int(w.energy.size()) < n) w.energy.resize(size_t(n));
+#pragma omp parallel num_threads(out.threads)
+  {
+    Local L;
+    Forces f_unused = Forces::Zero();
+    typename S::Blocks K_unused{};
+#pragma omp for schedule(static)
+    for (int k = 0; k < n; ++k)
+      element(k, L, out.forces ? w.f[size_t(k)] : f_unused,
+              out.stiffness ? w.K[size_t(k)] : K_unused, w.energy[size_t(k)]);
+  }
+  static const Forces f_none = Forces::Zero();
+  static const typename S::Blocks K_none{};
+  for (int k = 0; k < n; ++k)
+    gather(k, out.forces ? w.f[size_t(k)] : f_none, out.stiffness ? w.K[size_t(k)] : K_none,
+           w.energy[size_t(k)]);
 }
 
 template <int D> const std::vector<int>& Elasticity<D>::all_elements() const {

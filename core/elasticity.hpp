@@ -68,6 +68,15 @@ public:
   /// positive semi-definite cone (exact where that is already positive semi-definite).
   ElementMat element_stiffness(int e, const Points& X) const;
 
+  /// Per-element results of a parallel pass, kept between passes (sized once: no allocation
+  /// afterwards). Each thread writes only its own elements' entries; the sums over elements
+  /// (forces, the matrix, the energy) are then formed by one thread in element order, exactly
+  /// as a one-thread pass forms them, so results do not depend on the thread count.
+  struct Workspace {
+    std::vector<Eigen::Matrix<double, D, D + 1>> f;
+    std::vector<typename S::Blocks> K;
+    std::vector<double> energy;
+  };
   /// What one pass over the elements computes at positions X: per element F, its rotation (or
   /// the projected Neo-Hookean Hessian) once, and from them everything asked for.
   struct Pass {
@@ -82,6 +91,9 @@ public:
     typename S::Mat* rotations = nullptr;
     /// The rotations already hold each element's rotation at a nearby state: start there.
     bool warm = false;
+    /// OpenMP threads of the per-element work; more than one needs `work` (see Workspace).
+    int threads = 1;
+    Workspace* work = nullptr;
   };
   /// One pass over the listed elements at X.
   void pass(const Points& X, const std::vector<int>& elements, const Pass& out) const;

@@ -315,6 +315,8 @@ void Simulation<D>::total_force(const Points& x, const Points& v, double t, Poin
     if (use_warp_) pass.rotations = elem_rot_.data(), pass.warm = rotations_warm_;
     rotations_warm_ = use_warp_;
   }
+  pass.threads = spec_.threads;
+  pass.work = &pass_work_;
   const auto t0 = Clock::now();
   elastic_.pass(x, active_, pass);
   timing_.elements_s += std::chrono::duration<double>(Clock::now() - t0).count();
@@ -472,12 +474,21 @@ template <int D> void Simulation<D>::update_warp() {
     const int e = active_[k];
     for (int a = 0; a <= D; ++a) vert_rot_[T(a, e)] += elastic_.weight(e) * elem_rot_[k];
   }
-  for (int j = 0; j < int(vert_rot_.size()); ++j) {
+  // Each vertex on its own: the same result on any number of threads. (No parallel region at
+  // all for one thread: libgomp allocates a team for every one-thread region.)
+  auto vertex = [&](int j) {
     if (vert_weight_[j] > 0)
       vert_rot_[j] = elastic_.rotation(vert_rot_[j]); // the mean's polar factor
     else
       vert_rot_[j].setIdentity();
     warp_q_[j] = vert_rot_[j] * vert_rot_f_[j].transpose();
+  };
+  const int nv = int(vert_rot_.size());
+  if (spec_.threads > 1) {
+#pragma omp parallel for num_threads(spec_.threads) schedule(static)
+    for (int j = 0; j < nv; ++j) vertex(j);
+  } else {
+    for (int j = 0; j < nv; ++j) vertex(j);
   }
   if (skeleton_)
     for (int b = 0; b < skeleton_->n_bones(); ++b)
@@ -533,8 +544,8 @@ void Simulation<D>::solve(const Eigen::VectorXd& b, Eigen::VectorXd& u, bool mat
     if (cg) {
       if (u.size() != b.size()) u.setZero(b.size());
       warp_.sim = this; // (a Simulation is movable: set where it is used)
-      const auto res = solver_.pcg(A_->matrix(), b, u, spec_.cg_tolerance,
-                                   spec_.cg_max_iterations, use_warp_ ? &warp_ : nullptr);
+      const auto res = solver_.pcg(A_->matrix(), b, u, spec_.cg_tolerance, spec_.cg_max_iterations,
+                                   use_warp_ ? &warp_ : nullptr);
       ++timing_.cg_solves;
       timing_.cg_iterations += res.iterations;
       if (res.converged) {

@@ -294,6 +294,7 @@ private:
   std::shared_ptr<const Mesh<D>> mesh_;
   SimulationSpec<D> spec_;
   Elasticity<D> elastic_;
+  typename Elasticity<D>::Workspace pass_work_; // per-element results of a parallel pass
   std::unique_ptr<Skeleton<D>> skeleton_;
   std::unique_ptr<Unknowns<D>> unknowns_;
   std::vector<SplineState> splines_;
@@ -319,8 +320,8 @@ private:
   LinearSolver solver_;
   bool use_lu_ = false; // unsymmetric matrix (a spline with W != B in the matrix)
   bool factor_valid_ = false;
-  bool factor_plain_ = false; // the factor is of M + hC + h^2 K alone (reusable)
-  bool factor_current_ = false; // the factor is of the matrix as assembled now
+  bool factor_plain_ = false;               // the factor is of M + hC + h^2 K alone (reusable)
+  bool factor_current_ = false;             // the factor is of the matrix as assembled now
   double factor_cost_ = 0, cycle_cost_ = 0; // in CG iterations (see solve())
   long cycle_steps_ = 0;
   bool refactor_next_ = true; // CG needed too many iterations: factorise the next matrix
