@@ -316,10 +316,11 @@ json run_perf3d(const bench::Options& opt) {
           if (!series.count(key)) continue;
           Line l;
           char label[160];
-          std::snprintf(label, sizeof label, "%s %s 1/%.0f s: p = %.2f", shape,
-                        std::string(mat) == "linear" ? "linear" : "co-rot.", 1 / dt, exponent[key]);
+          std::snprintf(label, sizeof label, "%s %s 1/%.0f: p=%.2f",
+                        std::string(shape) == "box" ? "box" : "cyl.",
+                        std::string(mat) == "linear" ? "lin." : "co-rot.", 1 / dt, exponent[key]);
           l.label = label;
-          l.colour = render::chart_colour(colour / 2);
+          l.colour = render::chart_colour(colour % 4); // per material and dt; cylinder dashed
           l.dashed = std::string(shape) == "cylinder";
           l.markers = true;
           ++colour;
@@ -329,11 +330,11 @@ json run_perf3d(const bench::Options& opt) {
           lines.push_back(std::move(l));
         }
     render::ChartOptions o;
-    o.title = "Implicit 3D step, 1 thread: median ms per step (p: fitted exponent, ms ~ tets^p)";
+    o.title = "Implicit 3D step, 1 thread (p: fitted exponent, ms ~ tets^p)";
     o.x_label = "tetrahedra";
     o.y_label = "ms per step";
     o.log_x = o.log_y = true;
-    o.width = 1000, o.height = 650;
+    o.width = 1100, o.height = 700;
     render::render_loglog(lines, o, (dir / "ms_per_step.png").string());
     written.push_back("perf3d/ms_per_step.png");
   }
@@ -346,9 +347,8 @@ json run_perf3d(const bench::Options& opt) {
         const std::string key = series_key(probe);
         Line l;
         char label[160];
-        std::snprintf(label, sizeof label, "box %s 1/60 s, %d thread%s: p = %.2f",
-                      std::string(mat) == "linear" ? "linear" : "co-rot.", t, t > 1 ? "s" : "",
-                      exponent[key]);
+        std::snprintf(label, sizeof label, "%s, %d thr.: p=%.2f",
+                      std::string(mat) == "linear" ? "linear" : "co-rot.", t, exponent[key]);
         l.label = label;
         l.colour = render::chart_colour(colour++);
         l.dashed = t > 1;
@@ -358,11 +358,11 @@ json run_perf3d(const bench::Options& opt) {
         lines.push_back(std::move(l));
       }
     render::ChartOptions o;
-    o.title = "1 thread against " + std::to_string(hw) + " threads (box, dt = 1/60 s)";
+    o.title = "Box, dt = 1/60 s: 1 thread against " + std::to_string(hw);
     o.x_label = "tetrahedra";
     o.y_label = "ms per step";
     o.log_x = o.log_y = true;
-    o.width = 1000, o.height = 650;
+    o.width = 1100, o.height = 700;
     render::render_loglog(lines, o, (dir / "threads.png").string());
     written.push_back("perf3d/threads.png");
   }
@@ -384,11 +384,11 @@ json run_perf3d(const bench::Options& opt) {
       add(std::string(part) + " (mean)",
           [&](const json& r) { return r["integrate_ms"][part]["mean"].get<double>(); });
     render::ChartOptions o;
-    o.title = "Co-rotational box, dt = 1/60 s, 1 thread: where the step goes";
+    o.title = "Co-rotational box, dt = 1/60 s, 1 thread: sub-stages";
     o.x_label = "tetrahedra";
     o.y_label = "ms per step";
     o.log_x = o.log_y = true;
-    o.width = 1000, o.height = 650;
+    o.width = 1100, o.height = 700;
     render::render_loglog(lines, o, (dir / "stages.png").string());
     written.push_back("perf3d/stages.png");
   }
