@@ -275,7 +275,7 @@ void Elasticity<D>::pass(const Points& X, const std::vector<int>& elements, cons
     Local L;
     Forces f_unused = Forces::Zero();
     typename S::Blocks K_unused{};
-#pragma omp for schedule(static)
+#pragma omp for schedule(dynamic, 256)
     for (int k = 0; k < n; ++k)
       element(k, L, out.forces ? w.f[size_t(k)] : f_unused,
               out.stiffness ? w.K[size_t(k)] : K_unused, w.energy[size_t(k)]);

@@ -485,7 +485,7 @@ template <int D> void Simulation<D>::update_warp() {
   };
   const int nv = int(vert_rot_.size());
   if (spec_.threads > 1) {
-#pragma omp parallel for num_threads(spec_.threads) schedule(static)
+#pragma omp parallel for num_threads(spec_.threads) schedule(dynamic, 256)
     for (int j = 0; j < nv; ++j) vertex(j);
   } else {
     for (int j = 0; j < nv; ++j) vertex(j);
