@@ -26,7 +26,8 @@
 //
 // --quick: tiny boxes and cylinders, 1 warm-up and 3 timed steps, no arm: the output's shape only.
 //
-// Writes DIR/perf3d.json, DIR/perf3d/ms_per_step.png (log-log, fitted exponents in the legend),
+// Writes DIR/perf3d.json, DIR/perf3d/ms_per_step_{box,cylinder}.png (log-log, fitted exponents
+// in the legend),
 // DIR/perf3d/threads.png (1 thread against all) and DIR/perf3d/stages.png (sub-stages of the
 // co-rotational box at dt = 1/60 s, 1 thread).
 #include "bench/bench.hpp"
@@ -305,38 +306,36 @@ json run_perf3d(const bench::Options& opt) {
   fs::create_directories(dir);
   std::vector<std::string> written;
   using render::Line;
-  {
+  for (const char* shape : {"box", "cylinder"}) {
+    // One chart per body: four series each, so that the legend fits.
     std::vector<Line> lines;
     int colour = 0;
-    for (const char* shape : {"box", "cylinder"})
-      for (const char* mat : {"corotational", "linear"})
-        for (double dt : {1.0 / 60, 1.0 / 240}) {
-          json probe = {{"shape", shape}, {"material", mat}, {"dt", dt}, {"threads", 1}};
-          const std::string key = series_key(probe);
-          if (!series.count(key)) continue;
-          Line l;
-          char label[160];
-          std::snprintf(label, sizeof label, "%s %s 1/%.0f: p=%.2f",
-                        std::string(shape) == "box" ? "box" : "cyl.",
-                        std::string(mat) == "linear" ? "lin." : "co-rot.", 1 / dt, exponent[key]);
-          l.label = label;
-          l.colour = render::chart_colour(colour % 4); // per material and dt; cylinder dashed
-          l.dashed = std::string(shape) == "cylinder";
-          l.markers = true;
-          ++colour;
-          for (const json* r : series[key])
-            l.x.push_back(r->at("tets").get<double>()),
-                l.y.push_back(r->at("step_ms").at("median"));
-          lines.push_back(std::move(l));
-        }
+    for (const char* mat : {"corotational", "linear"})
+      for (double dt : {1.0 / 60, 1.0 / 240}) {
+        json probe = {{"shape", shape}, {"material", mat}, {"dt", dt}, {"threads", 1}};
+        const std::string key = series_key(probe);
+        if (!series.count(key)) continue;
+        Line l;
+        char label[160];
+        std::snprintf(label, sizeof label, "%s, dt = 1/%.0f s: p = %.2f",
+                      std::string(mat) == "linear" ? "linear" : "co-rotational", 1 / dt,
+                      exponent[key]);
+        l.label = label;
+        l.colour = render::chart_colour(colour++);
+        l.markers = true;
+        for (const json* r : series[key])
+          l.x.push_back(r->at("tets").get<double>()), l.y.push_back(r->at("step_ms").at("median"));
+        lines.push_back(std::move(l));
+      }
     render::ChartOptions o;
-    o.title = "Implicit 3D step, 1 thread (p: fitted exponent, ms ~ tets^p)";
+    o.title = std::string(shape) + ", 1 thread: median ms per step (p: fitted exponent)";
     o.x_label = "tetrahedra";
     o.y_label = "ms per step";
     o.log_x = o.log_y = true;
     o.width = 1100, o.height = 700;
-    render::render_loglog(lines, o, (dir / "ms_per_step.png").string());
-    written.push_back("perf3d/ms_per_step.png");
+    const std::string file = "ms_per_step_" + std::string(shape) + ".png";
+    render::render_loglog(lines, o, (dir / file).string());
+    written.push_back("perf3d/" + file);
   }
   if (hw > 1) {
     std::vector<Line> lines;
