@@ -10,13 +10,13 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <filesystem>
 #include <cstring>
-#include <sstream>
-#include <unordered_map>
+#include <filesystem>
 #include <spawn.h>
+#include <sstream>
 #include <sys/wait.h>
 #include <unistd.h>
+#include <unordered_map>
 
 extern char** environ;
 
@@ -83,15 +83,20 @@ void run_mesher(const ArmShape& shape, const std::string& path) {
   }
   if (exe.empty()) exe = ACTSPLINE_ARM_MESHER;
   if (!std::filesystem::exists(exe))
-    throw Error("arm: the mesher " + exe + " does not exist (build actspline-arm-mesher, or set "
+    throw Error("arm: the mesher " + exe +
+                " does not exist (build actspline-arm-mesher, or set "
                 "ACTSPLINE_ARM_MESHER)");
   auto num = [](double v) {
     char b[32];
     std::snprintf(b, sizeof b, "%.17g", v);
     return std::string(b);
   };
-  std::vector<std::string> args = {exe, num(shape.size), num(shape.torso_size),
-                                   num(shape.bone_size), num(shape.optimize_threshold), path};
+  std::vector<std::string> args = {exe,
+                                   num(shape.size),
+                                   num(shape.torso_size),
+                                   num(shape.bone_size),
+                                   num(shape.optimize_threshold),
+                                   path};
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
@@ -113,12 +118,23 @@ void run_mesher(const ArmShape& shape, const std::string& path) {
   int status = 0;
   ::waitpid(pid, &status, 0);
   while (!message.empty() && (message.back() == '\n' || message.back() == '\r')) message.pop_back();
-  if (const auto nl = message.rfind('\n'); nl != std::string::npos) message = message.substr(nl + 1);
+  if (const auto nl = message.rfind('\n'); nl != std::string::npos)
+    message = message.substr(nl + 1);
   if (!WIFEXITED(status) || WEXITSTATUS(status) != 0)
     throw Error(message.empty() ? "arm: the mesher failed (" + exe + ")" : message);
 }
 
 } // namespace
+
+void check_quality(const TetQuality& q) {
+  if (q.worst_radius_ratio < 0.01 || q.min_dihedral < 1.0) {
+    std::ostringstream os;
+    os << "arm: tet " << q.worst_tet << " is degenerate (radius ratio " << q.worst_radius_ratio
+       << ", smallest dihedral angle " << q.min_dihedral
+       << " deg; the limits are 0.01 and 1 deg): try another size";
+    throw Error(os.str());
+  }
+}
 
 TetQuality tet_quality(const TetMesh& mesh) {
   TetQuality q;
@@ -194,8 +210,8 @@ ArmMesh arm(const ArmShape& shape, const std::string& cache_dir) {
     std::error_code ec;
     std::string dir = cache_dir.empty() ? fs::temp_directory_path(ec).string() : cache_dir;
     if (!cache_dir.empty()) fs::create_directories(cache_dir, ec);
-    const std::string tmp = dir + "/.arm-" + hex(shape_hash(shape)) + ".tmp" +
-                            std::to_string(::getpid()) + ".msh";
+    const std::string tmp =
+        dir + "/.arm-" + hex(shape_hash(shape)) + ".tmp" + std::to_string(::getpid()) + ".msh";
     try {
       run_mesher(shape, tmp);
     } catch (...) {
@@ -222,13 +238,7 @@ ArmMesh arm(const ArmShape& shape, const std::string& cache_dir) {
   }
   m.mesh_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
   m.quality = tet_quality(m.mesh);
-  if (m.quality.worst_radius_ratio < 0.01 || m.quality.min_dihedral < 1.0) {
-    std::ostringstream os;
-    os << "arm: tet " << m.quality.worst_tet << " is degenerate (radius ratio "
-       << m.quality.worst_radius_ratio << ", smallest dihedral angle " << m.quality.min_dihedral
-       << " deg; the limits are 0.01 and 1 deg): try another size";
-    throw Error(os.str());
-  }
+  check_quality(m.quality);
   return m;
 }
 

@@ -22,7 +22,7 @@
 namespace actspline::src3d {
 
 struct ArmShape {
-  double size = 0.026;       ///< target element size in the arm and shoulder [m]
+  double size = 0.026;      ///< target element size in the arm and shoulder [m]
   double torso_size = 0.07; ///< target element size in the torso and head [m]
   double bone_size = 0.75;  ///< element size in and on the bones, as a fraction of `size`
   /// Gmsh's tetrahedral optimiser works on tets whose quality is below this (0..1).
@@ -43,13 +43,16 @@ struct ArmLandmarks {
 /// Quality of a tetrahedral mesh: dihedral angles between the faces at each of the six edges,
 /// and the radius ratio 3 r_in / r_circ (1 for the regular tetrahedron, 0 for a flat one).
 struct TetQuality {
-  double min_dihedral = 0;  ///< [deg]
-  double p01_dihedral = 0;  ///< 1st percentile [deg]
-  double max_dihedral = 0;  ///< [deg]
+  double min_dihedral = 0; ///< [deg]
+  double p01_dihedral = 0; ///< 1st percentile [deg]
+  double max_dihedral = 0; ///< [deg]
   double worst_radius_ratio = 0;
   int worst_tet = -1; ///< the tet with the worst radius ratio
 };
 TetQuality tet_quality(const TetMesh& mesh);
+/// Throws Error naming the worst tet when a mesh is degenerate: radius ratio below 0.01 or a
+/// dihedral angle below 1 degree.
+void check_quality(const TetQuality& quality);
 
 struct ArmMesh {
   TetMesh mesh;

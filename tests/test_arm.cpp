@@ -141,6 +141,35 @@ TEST_CASE("arm mesh: about 7000 good tets, the same on every run, and Gmsh's fil
   fs::remove_all(dir);
 }
 
+TEST_CASE("tet quality: the regular tet's angles and radius ratio; a sliver is rejected") {
+  src3d::TetMesh t;
+  t.X.resize(3, 5);
+  t.X << 1, 1, -1, -1, 0, //
+      1, -1, 1, -1, 0,    //
+      1, -1, -1, 1, 0;
+  t.T.resize(4, 1);
+  t.T << 0, 1, 2, 3;
+  const src3d::TetQuality q = src3d::tet_quality(t);
+  // Regular tetrahedron: every dihedral angle is acos(1/3), radius ratio 3 r_in / r_circ = 1.
+  CHECK(q.min_dihedral == doctest::Approx(std::acos(1.0 / 3) * kDeg).epsilon(1e-12));
+  CHECK(q.max_dihedral == doctest::Approx(std::acos(1.0 / 3) * kDeg).epsilon(1e-12));
+  CHECK(q.worst_radius_ratio == doctest::Approx(1.0).epsilon(1e-12));
+  CHECK_NOTHROW(src3d::check_quality(q));
+  // A flat tet: the fourth vertex 1 mm above the triangle of the other three (a cap).
+  t.X.col(3) << 0.0, 0.0, -0.999;
+  t.X.col(0) << 1, 0, -1;
+  t.X.col(1) << -1, 0, -1;
+  t.X.col(2) << 0, 1, -1;
+  const src3d::TetQuality s = src3d::tet_quality(t);
+  CHECK(s.worst_radius_ratio < 0.01);
+  CHECK(s.worst_tet == 0);
+  std::ostringstream msg;
+  msg << "arm: tet 0 is degenerate (radius ratio " << s.worst_radius_ratio
+      << ", smallest dihedral angle " << s.min_dihedral
+      << " deg; the limits are 0.01 and 1 deg): try another size";
+  CHECK_THROWS_WITH(src3d::check_quality(s), msg.str().c_str());
+}
+
 TEST_CASE("arm: bones rigid to 1e-6 and joints within 1 mm under gravity, no energy from nowhere") {
   // The muscles relaxed: the arm falls from the T pose and swings on its joints (dt = 1/60 s).
   const auto scene = arm_scene();
