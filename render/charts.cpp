@@ -99,7 +99,14 @@ void render_chart(const std::vector<Line>& lines, const ChartOptions& o, const s
   plinit();
   pladv(0);
   plschr(0, 0.95 * scale);
-  plvpor(0.11, 0.97, 0.28, 0.91);
+  // Room below the plot for the x label and the legend's rows (at most three entries a row,
+  // two when there are four), so that a second row does not cover the x label.
+  int n_labels = 0;
+  for (const auto& l : lines) n_labels += l.label.empty() ? 0 : 1;
+  const int legend_cols = n_labels <= 3 ? std::max(n_labels, 1) : n_labels == 4 ? 2 : 3;
+  const int legend_rows = (n_labels + legend_cols - 1) / legend_cols;
+  const double extra = 0.07 * std::max(0, legend_rows - 1);
+  plvpor(0.11, 0.97, 0.28 + extra, 0.91);
   plwind(rx.lo, rx.hi, ry.lo, ry.hi);
   const std::string xl = std::string("g") + (o.log_x ? "l" : ""),
                     yl = std::string("g") + (o.log_y ? "l" : "");
@@ -113,7 +120,8 @@ void render_chart(const std::vector<Line>& lines, const ChartOptions& o, const s
   plbox(xa.c_str(), 0, 0, ya.c_str(), 0, 0);
   plschr(0, 1.05 * scale);
   pllab(o.x_label.c_str(), "", o.title.c_str());
-  plmtex("l", 5.2, 0.5, 0.5, o.y_label.c_str());
+  // Log axes' labels (10^k) are narrower than a linear axis's numbers: the label comes closer.
+  plmtex("l", o.log_y ? 4.6 : 5.2, 0.5, 0.5, o.y_label.c_str());
   plschr(0, 0.95 * scale);
   const PLINT marks[] = {4000}, gaps[] = {2500}; // dashes [micrometres]
   for (size_t i = 0; i < lines.size(); ++i) {
@@ -156,11 +164,11 @@ void render_chart(const std::vector<Line>& lines, const ChartOptions& o, const s
   }
   if (!opt.empty()) {
     // At most three entries a row (two when there are four).
-    const int n = int(opt.size());
-    const int cols = n <= 3 ? n : n == 4 ? 2 : 3, rows = (n + cols - 1) / cols;
+    const int cols = legend_cols, rows = legend_rows;
     PLFLT lw = 0, lh = 0;
     plwidth(1.0);
-    pllegend(&lw, &lh, PL_LEGEND_BACKGROUND, PL_POSITION_BOTTOM | PL_POSITION_OUTSIDE, 0.0, 0.19,
+    pllegend(&lw, &lh, PL_LEGEND_BACKGROUND, PL_POSITION_BOTTOM | PL_POSITION_OUTSIDE, 0.0,
+             0.19 + 0.5 * extra / (0.91 - 0.28 - extra),
              0.09, 0, 1, 1, rows, cols, PLINT(opt.size()), opt.data(), 0.8, 0.85, 1.6, 0.0,
              text_colours.data(), text.data(), box_colours.data(), box_patterns.data(),
              box_scales.data(), box_widths.data(), line_colours.data(), line_styles.data(),
