@@ -168,12 +168,11 @@ void render_chart(const std::vector<Line>& lines, const ChartOptions& o, const s
     PLFLT lw = 0, lh = 0;
     plwidth(1.0);
     pllegend(&lw, &lh, PL_LEGEND_BACKGROUND, PL_POSITION_BOTTOM | PL_POSITION_OUTSIDE, 0.0,
-             0.19 + 0.5 * extra / (0.91 - 0.28 - extra),
-             0.09, 0, 1, 1, rows, cols, PLINT(opt.size()), opt.data(), 0.8, 0.85, 1.6, 0.0,
-             text_colours.data(), text.data(), box_colours.data(), box_patterns.data(),
-             box_scales.data(), box_widths.data(), line_colours.data(), line_styles.data(),
-             line_widths.data(), symbol_colours.data(), symbol_scales.data(), symbol_numbers.data(),
-             symbols.data());
+             0.19 + 0.5 * extra / (0.91 - 0.28 - extra), 0.09, 0, 1, 1, rows, cols,
+             PLINT(opt.size()), opt.data(), 0.8, 0.85, 1.6, 0.0, text_colours.data(), text.data(),
+             box_colours.data(), box_patterns.data(), box_scales.data(), box_widths.data(),
+             line_colours.data(), line_styles.data(), line_widths.data(), symbol_colours.data(),
+             symbol_scales.data(), symbol_numbers.data(), symbols.data());
   }
   plend();
 }

@@ -153,10 +153,6 @@ bool stacked(const Snapshot2& s, const FigureOptions& opt) {
   return b.w() / b.h() > 2.0; // wide bodies: four panels in one column
 }
 
-struct Rect {
-  double x, y, w, h;
-};
-
 View fit(const Box& b, const Rect& r, double margin) {
   View v;
   const double aw = std::max(r.w - 2 * margin, 1.0), ah = std::max(r.h - 2 * margin, 1.0);
@@ -575,16 +571,7 @@ void render_figure(const Snapshot2& s, Stage stage, const FigureOptions& opt,
     for (int k = 0; k < 4; ++k) {
       const Rect r{(k % cols) * pw, top + (k / cols) * ph, pw, ph};
       draw_panel(c, s, order[k], r, world, opt);
-      if (k >= cols) { // thin separators between panels
-        c.move_to(r.x + 6 * u, r.y);
-        c.line_to(r.x + r.w - 6 * u, r.y);
-        c.stroke(hex(0xCCCCCC), 1.0, 1.0 * u);
-      }
-      if (k % cols > 0) {
-        c.move_to(r.x, r.y + 6 * u);
-        c.line_to(r.x, r.y + r.h - 6 * u);
-        c.stroke(hex(0xCCCCCC), 1.0, 1.0 * u);
-      }
+      panel_rules(c, r, k, cols, u);
     }
   }
   c.finish();

@@ -16,10 +16,6 @@ namespace {
 
 using Snap3 = Snapshot<3>;
 
-struct Rect {
-  double x, y, w, h;
-};
-
 // Sizes of one 3D panel in device units. u scales lines, gaps and text with the panel width but
 // never below 1, so that the smallest text (11 u) is at least 11 px at every size.
 struct Metrics3 {
@@ -1170,16 +1166,7 @@ void render_figure(const Snapshot<3>& s, Stage stage, const FigureOptions& opt,
     for (int k = 0; k < 4; ++k) {
       const Rect r{(k % cols) * pw, top + (k / cols) * ph, pw, ph};
       draw_panel(c, s, S, kOrder[k], r, world, opt);
-      if (k >= cols) {
-        c.move_to(r.x + 6 * u, r.y);
-        c.line_to(r.x + r.w - 6 * u, r.y);
-        c.stroke(hex(0xCCCCCC), 1.0, 1.0 * u);
-      }
-      if (k % cols > 0) {
-        c.move_to(r.x, r.y + 6 * u);
-        c.line_to(r.x, r.y + r.h - 6 * u);
-        c.stroke(hex(0xCCCCCC), 1.0, 1.0 * u);
-      }
+      panel_rules(c, r, k, cols, u);
     }
   }
   c.finish();

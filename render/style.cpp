@@ -108,4 +108,17 @@ double energy_top(const Eigen::VectorXd& e) {
   return p > 0 ? p : e.maxCoeff();
 }
 
+void panel_rules(Canvas& c, const Rect& r, int k, int cols, double u) {
+  if (k >= cols) {
+    c.move_to(r.x + 6 * u, r.y);
+    c.line_to(r.x + r.w - 6 * u, r.y);
+    c.stroke(hex(0xCCCCCC), 1.0, 1.0 * u);
+  }
+  if (k % cols > 0) {
+    c.move_to(r.x, r.y + 6 * u);
+    c.line_to(r.x, r.y + r.h - 6 * u);
+    c.stroke(hex(0xCCCCCC), 1.0, 1.0 * u);
+  }
+}
+
 } // namespace actspline::render

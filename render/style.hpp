@@ -73,4 +73,12 @@ void alpha_bar(Canvas& c, double x, double y, double w, double h, double range, 
 void energy_bar(Canvas& c, double x, double y, double w, double h, double emax, double u,
                 double size = 10, double largest = 0);
 
+/// A panel of a figure in device units.
+struct Rect {
+  double x, y, w, h;
+};
+/// The thin grey rules between the panels of a grid: above panel k when it is not in the first
+/// row, left of it when it is not in the first column (`cols` panels a row).
+void panel_rules(Canvas& c, const Rect& r, int k, int cols, double u);
+
 } // namespace actspline::render

@@ -6,6 +6,7 @@
 #include "src2d/generators.hpp"
 #include "src3d/generators.hpp"
 
+#include <Eigen/Dense>
 #include <Eigen/Geometry>
 
 #include <cmath>
@@ -118,6 +119,35 @@ Eigen::MatrixXd fd_jacobian(const std::function<Points<D>(const Points<D>&)>& F,
       J.col(D * j + d) = (Fp - Fm).reshaped() / (2 * h);
     }
   return J;
+}
+
+// Rigid fit (Kabsch) of the bone's vertices: x ~ R X + t.
+template <int D>
+std::pair<Mat<D>, Vec<D>> rigid_fit(const Mesh<D>& mesh, const Points<D>& x,
+                                    const std::vector<int>& vs) {
+  Vec<D> c0 = Vec<D>::Zero(), c = Vec<D>::Zero();
+  for (int j : vs) c0 += mesh.rest().col(j), c += x.col(j);
+  c0 /= double(vs.size()), c /= double(vs.size());
+  Mat<D> H = Mat<D>::Zero();
+  for (int j : vs) H += (x.col(j) - c) * (mesh.rest().col(j) - c0).transpose();
+  Eigen::JacobiSVD<Mat<D>> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Mat<D> U = svd.matrixU();
+  if ((U * svd.matrixV().transpose()).determinant() < 0) U.col(D - 1) *= -1;
+  const Mat<D> R = U * svd.matrixV().transpose();
+  return {R, c - R * c0};
+}
+
+// Largest relative change of the pairwise distances between a bone's vertices.
+template <int D>
+double rigidity_error(const Mesh<D>& mesh, const Points<D>& x, const std::vector<int>& vs) {
+  double worst = 0;
+  for (size_t a = 0; a < vs.size(); ++a)
+    for (size_t b = a + 1; b < vs.size(); ++b) {
+      const double l0 = (mesh.rest().col(vs[a]) - mesh.rest().col(vs[b])).norm();
+      const double l = (x.col(vs[a]) - x.col(vs[b])).norm();
+      worst = std::max(worst, std::abs(l / l0 - 1));
+    }
+  return worst;
 }
 
 } // namespace actspline::test

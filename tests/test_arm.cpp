@@ -6,6 +6,7 @@
 #include "core/gmsh.hpp"
 #include "src3d/arm.hpp"
 #include "src3d/arm_control.hpp"
+#include "tests/support.hpp"
 
 #include <doctest/doctest.h>
 
@@ -20,6 +21,8 @@
 #include <tuple>
 
 using namespace actspline;
+using actspline::test::rigid_fit;
+using actspline::test::rigidity_error;
 namespace fs = std::filesystem;
 
 namespace {
@@ -64,32 +67,6 @@ int bone_index(const Simulation<3>& sim, const std::string& name) {
     if (sk.spec(b).name == name) return b;
   FAIL("no bone " << name);
   return -1;
-}
-
-// Largest relative change of the pairwise distances between a bone's vertices.
-double rigidity_error(const Mesh<3>& mesh, const Eigen::Matrix3Xd& x, const std::vector<int>& vs) {
-  double worst = 0;
-  for (size_t a = 0; a < vs.size(); ++a)
-    for (size_t b = a + 1; b < vs.size(); ++b) {
-      const double l0 = (mesh.rest().col(vs[a]) - mesh.rest().col(vs[b])).norm();
-      worst = std::max(worst, std::abs((x.col(vs[a]) - x.col(vs[b])).norm() / l0 - 1));
-    }
-  return worst;
-}
-
-// Rigid fit (Kabsch) of a bone's vertices: x ~ R X + t.
-std::pair<Eigen::Matrix3d, Eigen::Vector3d>
-rigid_fit(const Mesh<3>& mesh, const Eigen::Matrix3Xd& x, const std::vector<int>& vs) {
-  Eigen::Vector3d c0 = Eigen::Vector3d::Zero(), c = Eigen::Vector3d::Zero();
-  for (int j : vs) c0 += mesh.rest().col(j), c += x.col(j);
-  c0 /= double(vs.size()), c /= double(vs.size());
-  Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
-  for (int j : vs) H += (x.col(j) - c) * (mesh.rest().col(j) - c0).transpose();
-  Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d U = svd.matrixU();
-  if ((U * svd.matrixV().transpose()).determinant() < 0) U.col(2) *= -1;
-  const Eigen::Matrix3d R = U * svd.matrixV().transpose();
-  return {R, c - R * c0};
 }
 
 } // namespace
