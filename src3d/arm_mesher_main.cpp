@@ -11,6 +11,14 @@
 #include <exception>
 #include <string>
 
+// LeakSanitizer (the Debug build of .ci/setup --sanitize): Gmsh and OpenCASCADE keep
+// allocations of their meshers until exit, which LSan would report as leaks and turn into exit
+// status 1 of every meshing. Only those libraries are exempt. Unused in ordinary builds.
+extern "C" const char* __lsan_default_suppressions() {
+  return "leak:libgmsh.so\n"
+         "leak:libTK\n";
+}
+
 int main(int argc, char** argv) {
   if (argc != 6) {
     std::fprintf(stderr,
