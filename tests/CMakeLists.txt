@@ -1,6 +1,11 @@
 # One doctest binary per source file, each registered with ctest by its test cases.
 include(doctest)
 file(GLOB ACTSPLINE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+if(ACTSPLINE_SANITIZE)
+  # test_alloc interposes malloc and operator new to count allocations; AddressSanitizer
+  # replaces the same functions, so the two cannot share a process. The Release suite runs it.
+  list(REMOVE_ITEM ACTSPLINE_TEST_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/test_alloc.cpp)
+endif()
 add_library(actspline_doctest_main STATIC ${CMAKE_CURRENT_SOURCE_DIR}/doctest_main.cpp)
 target_link_libraries(actspline_doctest_main PUBLIC doctest::doctest)
 
