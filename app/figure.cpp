@@ -14,7 +14,7 @@ std::vector<std::string> figure(const LoadedScene<D>& scene, const std::string& 
                                 const FigureRequest& req) {
   Simulation<D> sim = make_simulation(scene, file);
   const double T = req.time >= 0 ? req.time : scene.duration;
-  const long steps = std::max(0L, std::lround(T / scene.spec.dt));
+  const long steps = step_count(T, scene.spec.dt, file, req.time >= 0 ? "--time" : "/duration");
   for (long i = 0; i < steps; ++i) {
     if (scene.control) scene.control(sim);
     sim.step();

@@ -11,6 +11,9 @@
 #include "app/scene_schema.hpp"
 #include "bench/bench.hpp"
 
+#include <cctype>
+#include <cerrno>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -35,7 +38,8 @@ constexpr const char* kUsage =
     "run     runs a scene and writes DIR/report.json and DIR/state.json (DIR defaults to\n"
     "        out/<scene name>); --set overrides one scene value before validation, e.g.\n"
     "        --set /splines/0/activation/alpha=0.8; --steps replaces duration / dt; --threads\n"
-    "        sets /integrator/threads (element loops and BLAS; results do not depend on it). It also\n"
+    "        sets /integrator/threads (element loops and BLAS; results do not depend on it). It "
+    "also\n"
     "        draws what the scene's outputs ask for: figures at chosen times (DIR/figures/),\n"
     "        frames every k steps (DIR/frames/, DIR/flipbook.html, a video with ffmpeg),\n"
     "        a time-lapse (DIR/timelapse.png), Figure 1 (DIR/figure1.png), charts of the time\n"
@@ -138,9 +142,12 @@ int run_command(int argc, char** argv) {
         if (a != "--steps") return false;
         const std::string v = value("a number of steps");
         char* end = nullptr;
+        errno = 0;
         const long n = std::strtol(v.c_str(), &end, 10);
-        if (v.empty() || *end != '\0' || n < 0)
-          throw Usage(cat("--steps must be a whole number >= 0 (got ", v, ")"));
+        if (v.empty() || !std::isdigit(static_cast<unsigned char>(v[0])) || *end != '\0' ||
+            errno == ERANGE || n > kMaxSteps)
+          throw Usage(
+              cat("--steps must be a whole number from 0 to ", kMaxSteps, " (got ", v, ")"));
         opt.steps = n;
         return true;
       });
@@ -171,7 +178,8 @@ int figure_command(int argc, char** argv) {
           const std::string v = value("a time in seconds");
           char* end = nullptr;
           const double t = std::strtod(v.c_str(), &end);
-          if (v.empty() || *end != '\0' || !(t >= 0))
+          if (v.empty() || std::isspace(static_cast<unsigned char>(v[0])) || *end != '\0' ||
+              !(t >= 0) || !std::isfinite(t))
             throw Usage(cat("--time must be a number of seconds >= 0 (got ", v, ")"));
           req.time = t;
         } else if (a == "--size") {

@@ -15,6 +15,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <iomanip>
 #include <sstream>
 
 namespace actspline::app {
@@ -622,12 +623,14 @@ void read_control(const json& c, Scene<3>& sc, const std::string& file) {
     const json& p = c["poses"][k];
     const std::string ptr = "/control/poses/" + std::to_string(k);
     std::vector<double> a;
-    if (p["angles"].is_number()) a.push_back(p["angles"]);
-    else for (const auto& v : p["angles"]) a.push_back(v);
+    if (p["angles"].is_number())
+      a.push_back(p["angles"]);
+    else
+      for (const auto& v : p["angles"]) a.push_back(v);
     if (a.size() != st->joints.size())
       throw SceneError(file, ptr + "/angles",
-                       "give one angle per controlled joint (" +
-                           std::to_string(st->joints.size()) + ")");
+                       "give one angle per controlled joint (" + std::to_string(st->joints.size()) +
+                           ")");
     const double t = p["time"];
     if (!(t > last)) throw SceneError(file, ptr + "/time", "poses must be in increasing time");
     last = t;
@@ -766,7 +769,7 @@ std::vector<BoneSpec<D>> read_bones(const json& bones, const Mesh<D>& mesh,
     const json& jn = b["joint"];
     const std::string type = jn["type"];
     auto& J = s.joint;
-    J.type = type == "hinge" ? Type::Hinge
+    J.type = type == "hinge"  ? Type::Hinge
              : type == "ball" ? Type::Ball
              : type == "free" ? Type::Free
                               : Type::Fixed;
@@ -947,7 +950,7 @@ template <int D> LoadedScene<D> build_scene(const json& j, const std::string& fi
     }
   }
   sc.duration = j["duration"];
-  sc.steps = std::max(0L, std::lround(sc.duration / sc.spec.dt));
+  sc.steps = step_count(sc.duration, sc.spec.dt, file, "/duration");
   if (present(j, "control")) {
     if constexpr (D == 3) {
       read_control(j["control"], sc, file);
@@ -977,5 +980,16 @@ template LoadedScene<2> build_scene<2>(const json&, const std::string&);
 template LoadedScene<3> build_scene<3>(const json&, const std::string&);
 template Simulation<2> make_simulation<2>(const Scene<2>&, const std::string&);
 template Simulation<3> make_simulation<3>(const Scene<3>&, const std::string&);
+
+long step_count(double time, double dt, const std::string& file, const std::string& pointer) {
+  const double n = time / dt;
+  if (!std::isfinite(n) || n > double(kMaxSteps)) {
+    std::ostringstream os;
+    os << (pointer == "--time" ? "time" : "duration") << " / dt = " << std::setprecision(3) << n
+       << " steps; at most " << kMaxSteps << " are allowed (a larger dt or a shorter time)";
+    throw SceneError(file, pointer, os.str());
+  }
+  return std::max(0L, std::lround(n));
+}
 
 } // namespace actspline::app

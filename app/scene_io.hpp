@@ -25,6 +25,12 @@ template <int D> LoadedScene<D> build_scene(const json& scene, const std::string
 /// The binding options of a resolved "transfer" object (scheme, radius, unit, snap).
 BindOptions bind_options(const json& transfer);
 
+/// The most steps a run (or a figure's run up to its time) may take.
+inline constexpr long kMaxSteps = 1000000000;
+/// round(time / dt) in checked arithmetic: throws SceneError at `pointer` when the quotient is
+/// not finite or exceeds kMaxSteps (instead of an overflowing conversion).
+long step_count(double time, double dt, const std::string& file, const std::string& pointer);
+
 /// Builds the Simulation of a scene (binding happens here), mapping core errors to SceneError.
 template <int D> Simulation<D> make_simulation(const Scene<D>& scene, const std::string& file);
 

@@ -282,6 +282,37 @@ TEST_CASE(
     for (auto& x : p) CHECK(std::isfinite(x.get<double>()));
 }
 
+TEST_CASE("step counts in checked arithmetic: no run of 0 steps or without end from bad numbers") {
+  const std::string f = write("steps.json", bar().dump());
+  const fs::path out = temp_dir() / "steps";
+  // dt = 1e-19 over 1 s: 1e19 steps overflow a long; the scene is rejected at /duration.
+  Result r =
+      run_cli("run " + f + " --set /integrator/dt=1e-19 --set /duration=1 --out " + out.string());
+  CHECK(r.status == 2);
+  CHECK(r.err == "actspline: " + f +
+                     ": /duration: duration / dt = 1e+19 steps; at most 1000000000 are allowed "
+                     "(a larger dt or a shorter time)\n");
+  // --steps parses strictly: no leading blank, no saturation of a huge count.
+  r = run_cli("run " + f + " --steps ' 5' --out " + out.string());
+  CHECK(r.status == 2);
+  CHECK(r.err.rfind("actspline: --steps must be a whole number from 0 to 1000000000 (got  5)\n",
+                    0) == 0);
+  r = run_cli("run " + f + " --steps 100000000000000000000000 --out " + out.string());
+  CHECK(r.status == 2);
+  CHECK(r.err.rfind("actspline: --steps must be a whole number from 0 to 1000000000 (got "
+                    "100000000000000000000000)\n",
+                    0) == 0);
+  // figure --time: inf is refused, and a finite time too large for dt is refused by its count.
+  r = run_cli("figure " + f + " --time inf --out " + out.string());
+  CHECK(r.status == 2);
+  CHECK(r.err.rfind("actspline: --time must be a number of seconds >= 0 (got inf)\n", 0) == 0);
+  r = run_cli("figure " + f + " --time 1e300 --out " + out.string());
+  CHECK(r.status == 2);
+  CHECK(r.err == "actspline: " + f +
+                     ": --time: time / dt = 1e+303 steps; at most 1000000000 are allowed (a "
+                     "larger dt or a shorter time)\n");
+}
+
 TEST_CASE("a doubtful answer is a warning on the console and in the report") {
   // (1) A spline whose radius catches too few vertices falls back to barycentric transfer; (2) a
   // static solve capped at 1 Newton step on a nonlinear problem stops before converging.
