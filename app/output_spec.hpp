@@ -113,13 +113,13 @@ struct Outputs {
 /// A scene as read from a file: the Scene<D> the core simulates, and what the run writes.
 /// Where the body came from and how good its elements are (3D: tet quality).
 struct MeshInfo {
-  std::string generator;     ///< the mesh type
-  double seconds = 0;        ///< generating (or reading) it [s]
-  bool from_cache = false;   ///< read from the mesh cache (arm)
-  std::string cache_file;    ///< the cache file (empty: not cached)
-  bool has_quality = false;  ///< 3D: the fields below are set
+  std::string generator;    ///< the mesh type
+  double seconds = 0;       ///< generating (or reading) it [s]
+  bool from_cache = false;  ///< read from the mesh cache (arm)
+  std::string cache_file;   ///< the cache file (empty: not cached)
+  bool has_quality = false; ///< 3D: the fields below are set
   double min_dihedral = 0, p01_dihedral = 0, max_dihedral = 0; ///< [deg]
-  double worst_radius_ratio = 0; ///< 3 r_in / r_circ (1: regular)
+  double worst_radius_ratio = 0;                               ///< 3 r_in / r_circ (1: regular)
   int worst_tet = -1;
   std::vector<int> region; ///< per element (0 where the mesh has none)
 };

@@ -570,8 +570,8 @@ void OutputRenderer<D>::finish_charts(const Simulation<D>& sim, json& r, json& m
       for (const char* key : {"angle", "elevation"}) {
         if (!first[b].contains(key) || first[b]["joint"] == "fixed") continue;
         lines.push_back({name + (key[0] == 'a' ? ": hinge angle" : ": elevation"), t,
-                         series([&](const json& m) { return m["bones"][b][key].get<double>(); }),
-                         c, key[0] == 'e', false, true});
+                         series([&](const json& m) { return m["bones"][b][key].get<double>(); }), c,
+                         key[0] == 'e', false, true});
       }
     }
     if (!lines.empty()) {

@@ -209,8 +209,7 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
         control_s += std::chrono::duration<double>(Clock::now() - tc).count();
       }
       sim.step();
-      if (scene.spec.integrator == Integrator::Static && !sim.last_solve().converged)
-        ++unconverged;
+      if (scene.spec.integrator == Integrator::Static && !sim.last_solve().converged) ++unconverged;
       if (every > 0 && (i + 1) % every == 0) record();
       renderer.observe(sim);
       if (progress) {

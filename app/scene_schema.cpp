@@ -165,8 +165,9 @@ Schema make_joint() {
                          num("max_angle", 180.0, "deg", -360, 360, "upper limit")};
   s.variant_docs["hinge"] = "rotation about one axis through the pivot";
   s.variants["ball"] = {
-      pivot, num("cone_angle", 180.0, "deg", 0, 180,
-                 "3D: the bone axis stays within this angle of the cone axis (180: no limit)"),
+      pivot,
+      num("cone_angle", 180.0, "deg", 0, 180,
+          "3D: the bone axis stays within this angle of the cone axis (180: no limit)"),
       of(Kind::Vector, "cone_axis", nullptr, "", "3D: cone axis at rest (fixed in the parent)"),
       of(Kind::Vector, "bone_axis", nullptr, "", "3D: the bone's own axis at rest"),
       num("min_angle", -180.0, "deg", -360, 360, "2D: lower limit of the rotation"),
@@ -184,12 +185,12 @@ Schema make_bone(const Schema& box, const Schema& joint) {
                          "the mesh region the bone is (arm: 1 girdle, 2 humerus, 3 forearm; a "
                          ".msh file: a physical group)");
   return schema(
-      "bone", {name, region,
-               object("box", box, "the elements whose centroid is inside this box (rest)", nullptr),
-               positive("density", 1900.0, "kg/m^3", "of the bone's own elements"),
-               of(Kind::String, "parent", nullptr, "", "the parent bone's name (none: the world)"),
-               object("joint", joint, "how the bone hangs from its parent",
-                      json{{"type", "fixed"}})});
+      "bone",
+      {name, region,
+       object("box", box, "the elements whose centroid is inside this box (rest)", nullptr),
+       positive("density", 1900.0, "kg/m^3", "of the bone's own elements"),
+       of(Kind::String, "parent", nullptr, "", "the parent bone's name (none: the world)"),
+       object("joint", joint, "how the bone hangs from its parent", json{{"type", "fixed"}})});
 }
 
 Schema make_joint_control() {

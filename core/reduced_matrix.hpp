@@ -4,8 +4,8 @@
 // search).
 //
 // Storage. Symmetric matrices (every solve but one) keep only the upper triangle (what CHOLMOD
-// factorises without transposing it first), which a symmetric product also uses; the exact spline Jacobian W^T H B
-// with W != B is unsymmetric and keeps both (solved by LU).
+// factorises without transposing it first), which a symmetric product also uses; the exact spline
+// Jacobian W^T H B with W != B is unsymmetric and keeps both (solved by LU).
 //
 // Contributions come as element matrices (packed lower D x D blocks, (a, b) with a >= b), vertex
 // blocks (masses, force fields), pair terms (the spline springs' W^T H B couples vertex j with

@@ -68,7 +68,9 @@ Skeleton<D>::Skeleton(const Mesh<D>& mesh, const Eigen::VectorXd& weights,
     Bone bone;
     bone.spec = std::move(specs[b]);
     auto& sp = bone.spec;
-    auto fail = [&](const std::string& what) { throw BoneError(b, "bone " + sp.name + ": " + what); };
+    auto fail = [&](const std::string& what) {
+      throw BoneError(b, "bone " + sp.name + ": " + what);
+    };
     if (sp.elements.empty()) fail("has no elements");
     if (!(sp.density > 0)) fail("density must be > 0");
     if (sp.parent >= b || sp.parent < -1)

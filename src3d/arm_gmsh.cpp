@@ -51,8 +51,8 @@ void mesh_with_gmsh(const ArmShape& shape) {
   const int upper = occ::addCone(B.shoulder.x(), B.shoulder.y(), B.shoulder.z(),
                                  E.x() - B.shoulder.x(), 0, 0, B.upper_r0, B.upper_r1);
   const int elbow = occ::addSphere(E.x(), E.y(), E.z(), B.elbow_r);
-  const int fore = occ::addCone(E.x(), E.y(), E.z(), L.wrist.x() - E.x(), 0, 0, B.fore_r0,
-                                B.fore_r1);
+  const int fore =
+      occ::addCone(E.x(), E.y(), E.z(), L.wrist.x() - E.x(), 0, 0, B.fore_r0, B.fore_r1);
   const int hand = occ::addSphere(0, 0, 0, 1.0);
   occ::dilate({{3, hand}}, 0, 0, 0, B.hand_axes.x(), B.hand_axes.y(), B.hand_axes.z());
   occ::translate({{3, hand}}, B.hand.x(), B.hand.y(), B.hand.z());
@@ -132,7 +132,6 @@ void mesh_with_gmsh(const ArmShape& shape) {
   gmsh::option::setNumber("Mesh.Optimize", 1);
   gmsh::option::setNumber("Mesh.OptimizeThreshold", shape.optimize_threshold);
   gmsh::model::mesh::generate(3);
-
 }
 
 } // namespace

@@ -21,8 +21,9 @@ extern "C" const char* __lsan_default_suppressions() {
 
 int main(int argc, char** argv) {
   if (argc != 6) {
-    std::fprintf(stderr,
-                 "usage: actspline-arm-mesher SIZE TORSO_SIZE BONE_SIZE OPTIMIZE_THRESHOLD OUT.msh\n");
+    std::fprintf(
+        stderr,
+        "usage: actspline-arm-mesher SIZE TORSO_SIZE BONE_SIZE OPTIMIZE_THRESHOLD OUT.msh\n");
     return 1;
   }
   try {

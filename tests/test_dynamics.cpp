@@ -108,8 +108,9 @@ TEST_CASE_TEMPLATE("free body with an active spline: linear momentum stays zero"
         const Drift<D> d = run_and_track(sim, integrator == Integrator::SymplecticEuler ? 300 : 60);
         const double m = total_mass(sim);
         const bool cg = refactor == Refactor::Adaptive;
-        MESSAGE(std::string(name(integrator)), " ", std::string(name(scheme)), std::string(cg ? " (CG)" : ""),
-                ": max |p| / (m v) = ", d.p / (m * d.speed), ", typical speed ", d.speed, " m/s");
+        MESSAGE(std::string(name(integrator)), " ", std::string(name(scheme)),
+                std::string(cg ? " (CG)" : ""), ": max |p| / (m v) = ", d.p / (m * d.speed),
+                ", typical speed ", d.speed, " m/s");
         REQUIRE(d.speed > 1e-3); // the spline did move the body
         // Round-off bound: |p| <= 1e-10 m v, v = max over the run of sqrt(2 KE / m); with CG,
         // 10 tol m v per run.
