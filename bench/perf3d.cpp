@@ -305,7 +305,18 @@ json run_perf3d(const bench::Options& opt) {
   const fs::path dir = fs::path(opt.out_dir) / "perf3d";
   fs::create_directories(dir);
   std::vector<std::string> written;
+  // Every chart here: a log-log chart of ms per step against tets into perf3d/<file>.
   using render::Line;
+  auto loglog = [&](const std::vector<Line>& lines, const std::string& title,
+                    const std::string& file) {
+    render::ChartOptions o;
+    o.title = title;
+    o.x_label = "tetrahedra";
+    o.y_label = "ms per step";
+    o.width = 1100, o.height = 700;
+    render::render_loglog(lines, o, (dir / file).string());
+    written.push_back("perf3d/" + file);
+  };
   for (const char* shape : {"box", "cylinder"}) {
     // One chart per body: four series each, so that the legend fits.
     std::vector<Line> lines;
@@ -327,15 +338,8 @@ json run_perf3d(const bench::Options& opt) {
           l.x.push_back(r->at("tets").get<double>()), l.y.push_back(r->at("step_ms").at("median"));
         lines.push_back(std::move(l));
       }
-    render::ChartOptions o;
-    o.title = std::string(shape) + ", 1 thread: median ms per step (p: fitted exponent)";
-    o.x_label = "tetrahedra";
-    o.y_label = "ms per step";
-    o.log_x = o.log_y = true;
-    o.width = 1100, o.height = 700;
     const std::string file = "ms_per_step_" + std::string(shape) + ".png";
-    render::render_loglog(lines, o, (dir / file).string());
-    written.push_back("perf3d/" + file);
+    loglog(lines, std::string(shape) + ", 1 thread: median ms per step (p: fitted exponent)", file);
   }
   if (hw > 1) {
     std::vector<Line> lines;
@@ -356,14 +360,7 @@ json run_perf3d(const bench::Options& opt) {
           l.x.push_back(r->at("tets").get<double>()), l.y.push_back(r->at("step_ms").at("median"));
         lines.push_back(std::move(l));
       }
-    render::ChartOptions o;
-    o.title = "Box, dt = 1/60 s: 1 thread against " + std::to_string(hw);
-    o.x_label = "tetrahedra";
-    o.y_label = "ms per step";
-    o.log_x = o.log_y = true;
-    o.width = 1100, o.height = 700;
-    render::render_loglog(lines, o, (dir / "threads.png").string());
-    written.push_back("perf3d/threads.png");
+    loglog(lines, "Box, dt = 1/60 s: 1 thread against " + std::to_string(hw), "threads.png");
   }
   {
     json probe = {{"shape", "box"}, {"material", "corotational"}, {"dt", 1.0 / 60}, {"threads", 1}};
@@ -382,14 +379,7 @@ json run_perf3d(const bench::Options& opt) {
     for (const char* part : {"elements", "assembly", "factor", "solve"})
       add(std::string(part) + " (mean)",
           [&](const json& r) { return r["integrate_ms"][part]["mean"].get<double>(); });
-    render::ChartOptions o;
-    o.title = "Co-rotational box, dt = 1/60 s, 1 thread: sub-stages";
-    o.x_label = "tetrahedra";
-    o.y_label = "ms per step";
-    o.log_x = o.log_y = true;
-    o.width = 1100, o.height = 700;
-    render::render_loglog(lines, o, (dir / "stages.png").string());
-    written.push_back("perf3d/stages.png");
+    loglog(lines, "Co-rotational box, dt = 1/60 s, 1 thread: sub-stages", "stages.png");
   }
 
   json out = {{"benchmark", "perf3d"},
