@@ -320,7 +320,7 @@ Schema make_integrator() {
               "implicit Euler, a matrix that changes every step: solve by conjugate gradients "
               "preconditioned by the last factorisation and refactorise when that needs more "
               "than cg_refactor iterations (adaptive), or factorise for every solve (always)"),
-       num("cg_tolerance", 1e-10, "", 0, 1, "relative residual at which CG stops", true),
+       num("cg_tolerance", 1e-4, "", 0, 1, "relative residual at which CG stops", true),
        integer("cg_refactor", 30, 0, 1000,
                "CG iterations above which the next solve factorises afresh (it also does when "
                "a solve's CG costs more than the average since the last factorisation, that "

@@ -55,8 +55,11 @@ typename Elasticity<D>::S::Mat Elasticity<D>::rotation(const typename S::Mat& F,
   // The rotation R in SO(D) that maximises tr(R^T F): the polar factor when det F > 0, and the
   // inversion-safe choice (reflection moved to the smallest singular value) when det F <= 0.
   if constexpr (D == 2) {
-    const double th = std::atan2(F(1, 0) - F(0, 1), F(0, 0) + F(1, 1));
-    const double c = std::cos(th), s = std::sin(th);
+    // R = [c -s; s c] maximises c (F00 + F11) + s (F10 - F01): (c, s) is that vector
+    // normalised (no trigonometry); F = 0 gives the identity.
+    const double a = F(0, 0) + F(1, 1), b = F(1, 0) - F(0, 1);
+    const double n = std::sqrt(a * a + b * b);
+    const double c = n > 0 ? a / n : 1.0, s = n > 0 ? b / n : 0.0;
     typename S::Mat R;
     R << c, -s, s, c;
     return R;

@@ -1,10 +1,12 @@
 #include "core/linear_solver.hpp"
 
+#include <Eigen/Cholesky>
 #include <Eigen/SparseCholesky>
 #include <Eigen/SparseLU>
 
 #include <cholmod.h>
 #include <dlfcn.h>
+#include <omp.h>
 
 #include <cmath>
 #include <stdexcept>
@@ -35,11 +37,13 @@ struct LinearSolver::Impl {
   void start() {
     if (started) return;
     cholmod_start(&common);
-    // Supernodal where the factor is dense enough to pay: CHOLMOD's own switch is 40 flops per
-    // entry of L; on a 7000-tet body (80 per entry) the simplicial factorisation still measured
-    // 1.6x faster, at 56,000 tets the supernodal one 6x faster (bench perf3d).
+    // Supernodal where the factor is dense enough to pay (CHOLMOD's switch: flops per entry of
+    // L). SUPERNODAL_SWITCH is a measurement hook for bench perf3d (see README, "The 3D step").
+    // CHOLMOD's own switch of 40 flops per entry of L: at 7,050 tets (143 per entry) the
+    // supernodal factorisation measured 3.2x faster than the simplicial one (bench perf3d, with
+    // OpenMP off as below), at 2,000 tets (about 40 per entry) the two within noise.
     common.supernodal = CHOLMOD_AUTO;
-    common.supernodal_switch = 150;
+    common.supernodal_switch = 40;
     common.print = 0;
     common.error_handler = nullptr;
     started = true;
@@ -76,7 +80,14 @@ bool LinearSolver::factorize(const Eigen::SparseMatrix<double>& A) {
     cholmod_sparse s = Impl::view(A);
     if (!m.L) m.L = cholmod_analyze(&s, &m.common);
     if (!m.L) return false;
+    // CHOLMOD's supernodal factorisation (SuiteSparse 5) opens OpenMP regions of a fixed four
+    // threads for small copy loops; on this 2-core machine they cost more than the whole
+    // factorisation (33 ms against 15 ms at 7,050 tets, measured). The BLAS does the real work
+    // in its own threads, so OpenMP is switched off for the call.
+    const int levels = omp_get_max_active_levels();
+    omp_set_max_active_levels(0);
     const int ok = cholmod_factorize(&s, m.L, &m.common);
+    omp_set_max_active_levels(levels);
     factored_ = ok && m.common.status == CHOLMOD_OK && m.L->minor == m.L->n;
     break;
   }
@@ -196,7 +207,8 @@ void LinearSolver::symmetric_product(const Eigen::SparseMatrix<double>& A, const
 
 LinearSolver::CgResult LinearSolver::pcg(const Eigen::SparseMatrix<double>& A,
                                          const Eigen::VectorXd& b, Eigen::VectorXd& x, double rtol,
-                                         int max_iterations, const Warp* warp) {
+                                         int max_iterations, const Warp* warp,
+                                         const Groups* groups) {
   auto precondition = [&](const Eigen::VectorXd& r, Eigen::VectorXd& z) {
     if (!warp) return solve(r, z);
     w_ = r;
@@ -234,7 +246,39 @@ LinearSolver::CgResult LinearSolver::pcg(const Eigen::SparseMatrix<double>& A,
   }
   res.residual = rn / bn;
   res.converged = rn <= rtol * bn;
+  if (res.converged && groups) coarse_correction(A, *groups, x);
   return res;
+}
+
+void LinearSolver::coarse_correction(const Eigen::SparseMatrix<double>& A, const Groups& groups,
+                                     Eigen::VectorXd& x) {
+  // Galerkin on the coarse space of the group indicators 1_g: x += sum_g c_g 1_g with
+  // (1_g^T A 1_h) c = 1_g^T r, so that the residual is orthogonal to every 1_g afterwards. The
+  // A-norm error can only decrease (a projection onto a subspace); r is CG's recursive residual.
+  const int k = groups.count;
+  if (k == 0) return;
+  const int* g = groups.of.data();
+  using Small = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, 6>; // no heap
+  using SmallVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 6, 1>;
+  Small G = Small::Zero(k, k);
+  SmallVec s = SmallVec::Zero(k);
+  const int* outer = A.outerIndexPtr();
+  const int* inner = A.innerIndexPtr();
+  const double* v = A.valuePtr();
+  for (int c = 0; c < A.cols(); ++c) {
+    const int gc = g[c];
+    if (gc < 0) continue;
+    s[gc] += r_[c];
+    for (int q = outer[c]; q < outer[c + 1]; ++q) {
+      const int gr = g[inner[q]];
+      if (gr < 0) continue;
+      G(gr, gc) += v[q];
+      if (inner[q] != c) G(gc, gr) += v[q]; // the other triangle
+    }
+  }
+  const SmallVec cg = G.ldlt().solve(s);
+  for (int i = 0; i < int(x.size()); ++i)
+    if (g[i] >= 0) x[i] += cg[g[i]];
 }
 
 double LinearSolver::factor_cost_in_iterations(const Eigen::SparseMatrix<double>& A) const {

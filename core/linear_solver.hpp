@@ -13,6 +13,7 @@
 
 #include <memory>
 #include <string>
+#include <vector>
 
 namespace actspline {
 
@@ -48,11 +49,22 @@ public:
     virtual ~Warp() = default;
     virtual void apply(Eigen::VectorXd& v, bool transpose) const = 0;
   };
+  /// A partition of some unknowns into at most 6 groups (`of[i]` in [0, count), or -1): the
+  /// coarse space of their indicator vectors. For a body's velocities, the groups are the
+  /// directions x, y (, z) of the free vertices: the indicators are rigid translations.
+  struct Groups {
+    std::vector<int> of;
+    int count = 0;
+  };
   /// Conjugate gradients on A x = b (A symmetric, one triangle stored) preconditioned by the
   /// last factor (through `warp` when given); x is the initial guess and the result. Stops when
-  /// |b - A x| <= rtol |b| or after max_iterations.
+  /// |b - A x| <= rtol |b| or after max_iterations. With `groups`, a converged solve ends with a
+  /// Galerkin correction on the groups' indicators, after which 1_g^T (b - A x) = 0 for every
+  /// group (to CG's recursive residual): with rigid translations, the solve then keeps a free
+  /// body's linear momentum to round-off whatever rtol is.
   CgResult pcg(const Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& b, Eigen::VectorXd& x,
-               double rtol, int max_iterations, const Warp* warp = nullptr);
+               double rtol, int max_iterations, const Warp* warp = nullptr,
+               const Groups* groups = nullptr);
 
   /// y = A x for A symmetric with one triangle stored (either).
   static void symmetric_product(const Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& x,
@@ -66,6 +78,8 @@ public:
   static void set_blas_threads(int n);
 
 private:
+  void coarse_correction(const Eigen::SparseMatrix<double>& A, const Groups& groups,
+                         Eigen::VectorXd& x);
   struct Impl;
   Kind kind_;
   std::unique_ptr<Impl> impl_;

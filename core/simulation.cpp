@@ -39,11 +39,13 @@ private:
   int prev_;
 };
 
-// OpenMP (our element loops, and CHOLMOD's) and the BLAS with the same number of threads;
-// idle OpenMP threads otherwise spin on every core between parallel regions.
+// OpenMP (our element loops) with n threads; idle OpenMP threads otherwise spin on every core
+// between parallel regions. The BLAS of CHOLMOD's supernodal factorisation stays on one thread:
+// OpenBLAS splits its blocks by the thread count, which would make results depend on it (the
+// 1-thread and 2-thread runs of tests/test_alloc.cpp differed in 766 of 768 coordinates).
 void set_threads(int n) {
   omp_set_num_threads(n);
-  LinearSolver::set_blas_threads(n);
+  LinearSolver::set_blas_threads(1);
 }
 
 thread_local int g_stage = -1;
@@ -352,8 +354,17 @@ template <int D> void Simulation<D>::build_matrix() {
               const long long key = (long long)j * x_.cols() + k;
               auto [it, fresh] = pair_of.try_emplace(key, int(pairs.size()));
               if (fresh) pairs.emplace_back(j, k);
-              sl.coef.push_back(0.5 * W.weight[a] * B.weight[b] * (r == c ? 1.0 : -1.0));
-              sl.pair.push_back(it->second);
+              // One entry per distinct pair of the segment: a vertex in both rows' sets meets
+              // its partners up to four times.
+              const double coef = 0.5 * W.weight[a] * B.weight[b] * (r == c ? 1.0 : -1.0);
+              int e = sl.offset.back();
+              while (e < int(sl.pair.size()) && sl.pair[size_t(e)] != it->second) ++e;
+              if (e < int(sl.pair.size())) {
+                sl.coef[size_t(e)] += coef;
+              } else {
+                sl.coef.push_back(coef);
+                sl.pair.push_back(it->second);
+              }
             }
       sl.offset.push_back(int(sl.coef.size()));
     }
@@ -362,6 +373,20 @@ template <int D> void Simulation<D>::build_matrix() {
   A_ = std::make_unique<ReducedMatrix<D>>(
       *unknowns_, *mesh_, active_,
       use_lu_ ? ReducedMatrix<D>::Storage::Full : ReducedMatrix<D>::Storage::Upper, pairs);
+  // CG's coarse space: the free vertices' rigid translations, one group per direction.
+  translations_.of.assign(size_t(A_->size()), -1);
+  translations_.count = D;
+  for (int j = 0; j < int(x_.cols()); ++j)
+    if (const int o = unknowns_->offset(j); o >= 0)
+      for (int d = 0; d < D; ++d) translations_.of[size_t(o + d)] = d;
+  // A bone hung from the world by a free joint translates with its linear rates (its first D;
+  // its descendants follow it).
+  if (skeleton_)
+    for (int b = 0; b < skeleton_->n_bones(); ++b)
+      if (skeleton_->spec(b).parent < 0 &&
+          skeleton_->spec(b).joint.type == JointSpec<D>::Type::Free)
+        for (int d = 0; d < D; ++d)
+          translations_.of[size_t(unknowns_->joint_offset() + skeleton_->chain(b)[0] + d)] = d;
 }
 
 template <int D>
@@ -545,7 +570,7 @@ void Simulation<D>::solve(const Eigen::VectorXd& b, Eigen::VectorXd& u, bool mat
       if (u.size() != b.size()) u.setZero(b.size());
       warp_.sim = this; // (a Simulation is movable: set where it is used)
       const auto res = solver_.pcg(A_->matrix(), b, u, spec_.cg_tolerance, spec_.cg_max_iterations,
-                                   use_warp_ ? &warp_ : nullptr);
+                                   use_warp_ ? &warp_ : nullptr, &translations_);
       ++timing_.cg_solves;
       timing_.cg_iterations += res.iterations;
       if (res.converged) {

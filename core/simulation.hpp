@@ -107,11 +107,12 @@ template <int D> struct SimulationSpec {
   /// took more than `cg_refactor` iterations or did not converge (the matrix has drifted).
   /// Static solves always factorise.
   enum class Refactor { Always, Adaptive } refactor = Refactor::Adaptive;
-  double cg_tolerance = 1e-10; ///< relative residual |b - A x| / |b| at which CG stops
-  int cg_refactor = 30;        ///< CG iterations above which the next solve refactorises
-  int cg_max_iterations = 40;  ///< CG gives up (and the solve factorises) after this many
-  /// Threads of the element loops and of the sparse factorisation (CHOLMOD's OpenMP and the
-  /// BLAS). Results do not depend on it: every sum is formed in the same order.
+  double cg_tolerance = 1e-4; ///< relative residual |b - A x| / |b| at which CG stops
+  int cg_refactor = 30;       ///< CG iterations above which the next solve refactorises
+  int cg_max_iterations = 40; ///< CG gives up (and the solve factorises) after this many
+  /// Threads of the element loops (OpenMP). The factorisation and the solves run on one thread
+  /// (see set_threads in simulation.cpp). Results do not depend on it: every sum is formed in
+  /// the same order.
   int threads = 1;
 };
 
@@ -147,6 +148,9 @@ public:
   /// the bone's rigid body, Skeleton::mass).
   const Eigen::VectorXd& masses() const { return mass_; }
   const Points& x() const { return x_; }
+  /// The reduced matrix of the last implicit or static step (nullptr before the first): what the
+  /// solver factorised or solved by CG.
+  const Eigen::SparseMatrix<double>* system_matrix() const { return A_ ? &A_->matrix() : nullptr; }
   const Points& v() const { return v_; }
   double time() const { return t_; }
   long steps() const { return steps_; }
@@ -318,7 +322,8 @@ private:
   };
   std::vector<SplineSlots> spline_slots_;
   LinearSolver solver_;
-  bool use_lu_ = false; // unsymmetric matrix (a spline with W != B in the matrix)
+  LinearSolver::Groups translations_; // CG's coarse space (momentum to round-off)
+  bool use_lu_ = false;               // unsymmetric matrix (a spline with W != B in the matrix)
   bool factor_valid_ = false;
   bool factor_plain_ = false;               // the factor is of M + hC + h^2 K alone (reusable)
   bool factor_current_ = false;             // the factor is of the matrix as assembled now

@@ -186,7 +186,9 @@ TEST_CASE("allocation counter counts") {
 // update workspace), and Eigen's SimplicialLDLT::factorize rebuilds the permuted matrix P A P^T
 // (operator new[] in its CompressedStorage) and its work vectors. The test therefore checks
 // that every step without a factorisation allocates nothing, and that a step with one
-// allocates only a bounded number of blocks (what the factorisation takes, reported).
+// allocates no more than one factorisation of its matrix does on its own (measured here with a
+// fresh solver; CHOLMOD's supernodal factorisation allocates a libgomp team for each of the
+// OpenMP regions it opens, one per supernode, even when they run on one thread).
 TEST_CASE("3D co-rotational implicit steps allocate nothing once warm") {
   for (const auto solver : {LinearSolver::Kind::Cholmod, LinearSolver::Kind::EigenLDLT})
     for (const int threads : {1, 2}) {
@@ -216,7 +218,13 @@ TEST_CASE("3D co-rotational implicit steps allocate nothing once warm") {
       CHECK(factoring_steps > 0);
       CHECK(plain.news == 0);
       CHECK(plain.mallocs == 0);
-      CHECK(most <= 16);
+      // One factorisation alone, after its symbolic analysis.
+      LinearSolver alone(solver);
+      const auto& A = *sim.system_matrix();
+      REQUIRE(alone.factorize(A));
+      const Counts once = count_allocations([&] { REQUIRE(alone.factorize(A)); });
+      MESSAGE("one factorisation alone: ", once.mallocs + once.news, " allocations");
+      CHECK(most <= once.mallocs + once.news);
     }
 }
 

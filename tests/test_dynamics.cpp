@@ -96,8 +96,9 @@ TEST_CASE_TEMPLATE("free body with an active spline: linear momentum stays zero"
     for (Transfer scheme : kSchemes) {
       CAPTURE(std::string(name(integrator)));
       CAPTURE(std::string(name(scheme)));
-      // Exact solves (a factorisation every step) conserve momentum to round-off; conjugate
-      // gradients stopped at a relative residual tol leave an error of that order.
+      // Exact solves (a factorisation every step) conserve momentum to round-off, and so do
+      // conjugate gradients stopped at a relative residual of 1e-4 (the default), thanks to
+      // their closing Galerkin correction on the rigid translations (LinearSolver::pcg).
       using Refactor = typename SimulationSpec<D>::Refactor;
       for (Refactor refactor : {Refactor::Always, Refactor::Adaptive}) {
         if (integrator == Integrator::SymplecticEuler && refactor == Refactor::Adaptive) continue;
@@ -112,9 +113,8 @@ TEST_CASE_TEMPLATE("free body with an active spline: linear momentum stays zero"
                 std::string(cg ? " (CG)" : ""), ": max |p| / (m v) = ", d.p / (m * d.speed),
                 ", typical speed ", d.speed, " m/s");
         REQUIRE(d.speed > 1e-3); // the spline did move the body
-        // Round-off bound: |p| <= 1e-10 m v, v = max over the run of sqrt(2 KE / m); with CG,
-        // 10 tol m v per run.
-        CHECK(d.p <= (cg ? 10 * spec.cg_tolerance : 1e-10) * m * d.speed);
+        // Round-off bound: |p| <= 1e-10 m v, v = max over the run of sqrt(2 KE / m).
+        CHECK(d.p <= 1e-10 * m * d.speed);
       }
     }
 }
