@@ -320,9 +320,57 @@ void Simulation<D>::total_force(const Points& x, const Points& v, double t, Poin
   pass.threads = spec_.threads;
   pass.work = &pass_work_;
   const auto t0 = Clock::now();
-  elastic_.pass(x, active_, pass);
+  if (elastic_.is_linear()) {
+    // The linear model's force is -K (x - X) with a constant K: one product with the stored
+    // stiffness instead of an element pass (the same sum, in another order: equal to
+    // round-off), and Rayleigh's -b K v in the same product. The pass then only hands the
+    // element blocks to the matrix, when it is assembled.
+    if (K_linear_.rows() == 0) build_linear_stiffness();
+    if (k_scale != 0) {
+      pass.forces = nullptr, pass.V = nullptr;
+      elastic_.pass(x, active_, pass);
+    }
+    const Eigen::Index n = x.size();
+    lin_w_ = Eigen::Map<const Eigen::VectorXd>(x.data(), n) -
+             Eigen::Map<const Eigen::VectorXd>(mesh_->rest().data(), n);
+    if (pass.V) lin_w_ += pass.kv_scale * Eigen::Map<const Eigen::VectorXd>(v.data(), n);
+    LinearSolver::symmetric_product(K_linear_, lin_w_, lin_f_);
+    Eigen::Map<Eigen::VectorXd>(F.data(), n) -= lin_f_;
+  } else {
+    elastic_.pass(x, active_, pass);
+  }
   timing_.elements_s += std::chrono::duration<double>(Clock::now() - t0).count();
   if (rayleigh && m.rayleigh_mass > 0) F -= m.rayleigh_mass * v * mass_.asDiagonal();
+}
+
+template <int D> void Simulation<D>::build_linear_stiffness() {
+  // K = sum_e K_e over the elastic pass's elements, over all vertices (upper triangle).
+  const auto& T = mesh_->elements();
+  std::vector<Eigen::Triplet<double>> trip;
+  typename Elasticity<D>::Pass pass;
+  pass.stiffness = [&](int k, const typename S::Blocks& K) {
+    const int e = active_[size_t(k)];
+    for (int a = 0; a <= D; ++a)
+      for (int b = 0; b <= a; ++b) {
+        const typename S::Mat& Kab = K[S::block(a, b)]; // block (a, b); (b, a) is its transpose
+        const int ra = D * T(a, e), rb = D * T(b, e);
+        for (int p = 0; p < D; ++p)
+          for (int q = 0; q < D; ++q) {
+            const int r = ra + p, c = rb + q; // entry (r, c) = Kab(p, q), and (c, r)
+            if (a == b && r > c) continue;    // a diagonal block's lower half
+            if (r <= c)
+              trip.emplace_back(r, c, Kab(p, q));
+            else
+              trip.emplace_back(c, r, Kab(p, q));
+          }
+      }
+  };
+  elastic_.pass(mesh_->rest(), active_, pass);
+  const int n = D * mesh_->n_vertices();
+  K_linear_.resize(n, n);
+  K_linear_.setFromTriplets(trip.begin(), trip.end());
+  lin_w_.resize(n);
+  lin_f_.resize(n);
 }
 
 template <int D>
@@ -341,6 +389,7 @@ template <int D> void Simulation<D>::build_matrix() {
   // (j, k), shared by all the entries that write it.
   std::vector<std::pair<int, int>> pairs;
   std::unordered_map<long long, int> pair_of;
+  std::unordered_map<int, int> entry_of; // pair term -> entry of the current segment
   spline_slots_.clear();
   for (const auto& s : splines_) {
     SplineSlots sl;
@@ -357,16 +406,16 @@ template <int D> void Simulation<D>::build_matrix() {
               // One entry per distinct pair of the segment: a vertex in both rows' sets meets
               // its partners up to four times.
               const double coef = 0.5 * W.weight[a] * B.weight[b] * (r == c ? 1.0 : -1.0);
-              int e = sl.offset.back();
-              while (e < int(sl.pair.size()) && sl.pair[size_t(e)] != it->second) ++e;
-              if (e < int(sl.pair.size())) {
-                sl.coef[size_t(e)] += coef;
-              } else {
+              auto [at, first] = entry_of.try_emplace(it->second, int(sl.pair.size()));
+              if (first) {
                 sl.coef.push_back(coef);
                 sl.pair.push_back(it->second);
+              } else {
+                sl.coef[size_t(at->second)] += coef;
               }
             }
       sl.offset.push_back(int(sl.coef.size()));
+      entry_of.clear();
     }
     spline_slots_.push_back(std::move(sl));
   }

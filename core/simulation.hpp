@@ -264,6 +264,7 @@ private:
   void assemble_rest(const Points& x, double mass_scale, double spline_k, double spline_c,
                      bool with_splines, double field_k, double field_c);
   void build_matrix();
+  void build_linear_stiffness();
   /// F -= scale L^T (k_w H + c_w C) R v for the spline springs in the matrix (H stiffness, C
   /// damping blocks; (L, R) the operators of jacobian_operators()).
   void add_spline_product(const Points& x, const Points& v, double scale, double k_w, double c_w,
@@ -323,7 +324,11 @@ private:
   std::vector<SplineSlots> spline_slots_;
   LinearSolver solver_;
   LinearSolver::Groups translations_; // CG's coarse space (momentum to round-off)
-  bool use_lu_ = false;               // unsymmetric matrix (a spline with W != B in the matrix)
+  // The linear model's stiffness over all vertices (upper triangle; built on first use) and
+  // the product's work vectors.
+  Eigen::SparseMatrix<double> K_linear_;
+  Eigen::VectorXd lin_w_, lin_f_;
+  bool use_lu_ = false; // unsymmetric matrix (a spline with W != B in the matrix)
   bool factor_valid_ = false;
   bool factor_plain_ = false;               // the factor is of M + hC + h^2 K alone (reusable)
   bool factor_current_ = false;             // the factor is of the matrix as assembled now
