@@ -76,6 +76,7 @@ struct Settings {
   double dt = 1e-3;
   int newton = 1;
   double newton_tol = 1e-8;
+  double cg_tol = 1e-4; ///< conjugate gradients' relative residual (integrator/cg_tolerance)
   std::string model = "corotational";
   std::string scheme = "consistent";
   double radius = 0.03;
@@ -89,6 +90,7 @@ json to_json(const SceneDef& d, const Settings& s) {
           {"dt", s.dt},
           {"newton_iterations", s.newton},
           {"newton_tolerance", s.newton_tol},
+          {"cg_tolerance", s.cg_tol},
           {"model", s.model},
           {"implicit_splines", s.implicit_splines},
           {"transfer", s.scheme},
@@ -107,6 +109,7 @@ std::string label(const SceneDef& d, const Settings& s) {
                   std::to_string(s.nb) + ", " + s.integrator + " dt=" + num(s.dt);
   if (s.integrator == "implicit-euler") l += " N=" + std::to_string(s.newton);
   if (s.newton_tol != 1e-8) l += " tol=" + num(s.newton_tol);
+  if (s.cg_tol != 1e-4) l += " cg=" + num(s.cg_tol);
   l += ", " + s.model;
   if (!s.implicit_splines) l += " (explicit splines)";
   l += ", " + s.scheme;
@@ -126,6 +129,7 @@ Settings lesson_settings(const SceneDef& d, json j) {
   s.dt = in["dt"];
   s.newton = in["newton_iterations"];
   s.newton_tol = in["newton_tolerance"];
+  s.cg_tol = in["cg_tolerance"];
   s.implicit_splines = in["implicit_splines"];
   s.model = j["material"]["model"];
   const json& tr = j["splines"][0]["transfer"];
@@ -145,6 +149,7 @@ json scene_json(const json& lesson, const SceneDef& d, const Settings& s, double
   in["dt"] = s.dt;
   in["newton_iterations"] = s.newton;
   in["newton_tolerance"] = s.newton_tol;
+  in["cg_tolerance"] = s.cg_tol;
   in["implicit_splines"] = s.implicit_splines;
   for (auto& sp : j["splines"]) {
     sp["transfer"]["scheme"] = s.scheme;
@@ -362,13 +367,13 @@ std::pair<std::vector<double>, double> orders(const std::vector<double>& v,
 // --- The sweep --------------------------------------------------------------------------------
 
 /// Which chart group a configuration belongs to (the first sweep that asked for it).
-enum Group { kDefault, kDtMesh, kFine, kNewton, kModel, kSymplectic, kStatic, kGroupCount };
+enum Group { kDefault, kDtMesh, kFine, kNewton, kModel, kSymplectic, kStatic, kCg, kGroupCount };
 // Short: the chart's legend has three columns under the plot.
 const char* const kGroupNames[kGroupCount] = {
     "lesson default", "IE: dt, mesh", "IE: mesh, ref. dt", "IE: Newton > 1", "model, transfer",
-    "symplectic",     "static"};
+    "symplectic",     "static",       "IE: CG tolerance"};
 const unsigned kGroupColours[kGroupCount] = {0xD00000, 0x0072B2, 0x009E73, 0xCC79A7,
-                                             0xE69F00, 0x56B4E9, 0x8C8C8C};
+                                             0xE69F00, 0x56B4E9, 0x8C8C8C, 0x6A3D9A};
 
 struct Plan {
   std::vector<std::pair<Group, Settings>> configs;
@@ -390,6 +395,7 @@ struct Sweep {
   std::vector<int> edges_meshes; ///< meshes with the lesson's radius in edges (if it is)
   std::vector<int> static_meshes;
   double static_dt = 0.04;
+  std::vector<double> cg_tols; ///< CG tolerances at the lesson's settings
 };
 
 int across(const SceneDef& d, const Settings& def, int na) {
@@ -449,6 +455,7 @@ Plan make_plan(const SceneDef& d, const Settings& def, double radius_m, const Sw
   for (int na : w.meshes_fine_dt) {
     Settings s = at_mesh(def, na);
     s.dt = reference.dt, s.newton = reference.newton, s.newton_tol = reference.newton_tol;
+    s.cg_tol = reference.cg_tol;
     add("mesh (reference dt and tolerances)", kFine, s);
   }
   if (!w.newton.empty()) add("newton iterations", kDefault, def);
@@ -488,6 +495,12 @@ Plan make_plan(const SceneDef& d, const Settings& def, double radius_m, const Sw
       s.nb = across(d, def, na);
       add("mesh, radius in edges", kModel, s);
     }
+  if (!w.cg_tols.empty()) add("cg tolerance", kDefault, def);
+  for (double tol : w.cg_tols) {
+    Settings s = def;
+    s.cg_tol = tol;
+    add("cg tolerance", kCg, s);
+  }
   if (d.with_static)
     for (int na : w.static_meshes) {
       Settings s = at_mesh(def, na);
@@ -921,9 +934,10 @@ json run_accuracy(const bench::Options& opt) {
   std::vector<double> times;
   Settings ref_bar, tref_bar, ref_snake, tref_snake;
   Sweep wb, ws;
-  // Reference solver settings: the time step and tolerance given, Newton steps as given.
+  // Reference solver settings: the time step and tolerance given, Newton steps as given, and
+  // conjugate gradients to 1e-12.
   auto tight = [](Settings& s, int na, int nb, double dt, int newton) {
-    s.na = na, s.nb = nb, s.dt = dt, s.newton = newton, s.newton_tol = 1e-10;
+    s.na = na, s.nb = nb, s.dt = dt, s.newton = newton, s.newton_tol = 1e-10, s.cg_tol = 1e-12;
   };
   if (opt.quick) {
     // A few coarse, short configurations: the same JSON shape in a few seconds.
@@ -957,6 +971,7 @@ json run_accuracy(const bench::Options& opt) {
     wb.transfers = {
         {"barycentric", 1.0}, {"average", 1.0}, {"consistent", 0.5}, {"consistent", 2.0}};
     wb.static_meshes = {10, 20, 40, 80, 160};
+    wb.cg_tols = {1e-2, 1e-3, 1e-6, 1e-10};
     // The snake: 2.5x finer, dt/4 with two Newton steps. The snake rotates: one linearised step
     // leaves a time error 5x that of two at dt = 1 ms (measured here), so two steps at dt/4 are
     // more accurate than one at dt/8, for the same cost.
@@ -974,6 +989,7 @@ json run_accuracy(const bench::Options& opt) {
     ws.transfers = {
         {"barycentric", 1.0}, {"average", 1.0}, {"consistent", 2.0 / 3.0}, {"consistent", 2.0}};
     ws.edges_meshes = {30, 90};
+    ws.cg_tols = {1e-2, 1e-3, 1e-6, 1e-10};
   }
   json rows = json::array(), charts = json::array(), scenes = json::array();
   scenes.push_back(run_scene(opt, bar, wb, times, ref_bar, tref_bar, rows, charts));

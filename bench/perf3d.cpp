@@ -307,8 +307,11 @@ json run_perf3d(const bench::Options& opt) {
   std::vector<std::string> written;
   // Every chart here: a log-log chart of ms per step against tets into perf3d/<file>.
   using render::Line;
-  auto loglog = [&](const std::vector<Line>& lines, const std::string& title,
-                    const std::string& file) {
+  auto loglog = [&](std::vector<Line> lines, const std::string& title, const std::string& file) {
+    // Series without a case (ACTSPLINE_PERF3D_CASES ran a subset) are left out, and a chart
+    // without any is not drawn.
+    std::erase_if(lines, [](const Line& l) { return l.x.empty(); });
+    if (lines.empty()) return;
     render::ChartOptions o;
     o.title = title;
     o.x_label = "tetrahedra";
