@@ -1,4 +1,5 @@
 #include "app/glyphs.hpp"
+#include "app/strict_json.hpp"
 
 #include "app/scene_io.hpp"
 
@@ -21,12 +22,6 @@ std::string token(const std::string& key) {
       out += c;
   }
   return out;
-}
-
-std::string got(const json& j) {
-  std::string s = j.dump();
-  if (s.size() > 40) s = s.substr(0, 37) + "...";
-  return " (got " + s + ")";
 }
 
 } // namespace

@@ -1,4 +1,5 @@
 #include "app/scene_io.hpp"
+#include "app/strict_json.hpp"
 
 #include "app/letters.hpp"
 #include "app/scene_schema.hpp"
@@ -25,25 +26,7 @@ json read_json(const std::string& path) {
   if (!in) throw SceneError(path, "", "cannot open the file");
   std::stringstream ss;
   ss << in.rdbuf();
-  const std::string text = ss.str();
-  try {
-    return json::parse(text);
-  } catch (const json::parse_error& e) {
-    // Byte offset -> line and column for the message.
-    const size_t at = std::min(text.size(), e.byte == 0 ? size_t(0) : size_t(e.byte - 1));
-    size_t line = 1, col = 1;
-    for (size_t i = 0; i < at; ++i) {
-      if (text[i] == '\n')
-        ++line, col = 1;
-      else
-        ++col;
-    }
-    std::string msg = e.what();
-    const auto colon = msg.rfind(": ");
-    if (colon != std::string::npos) msg = msg.substr(colon + 2);
-    throw std::runtime_error(path + ":" + std::to_string(line) + ":" + std::to_string(col) +
-                             ": malformed JSON: " + msg);
-  }
+  return parse_json_strictly(ss.str(), path);
 }
 
 void apply_overrides(json& scene, const std::vector<std::string>& sets, const std::string& file) {
@@ -52,11 +35,20 @@ void apply_overrides(json& scene, const std::vector<std::string>& sets, const st
     if (eq == std::string::npos || s.empty() || s[0] != '/')
       throw std::runtime_error("--set " + s + ": expected /json/pointer=value");
     const std::string ptr = s.substr(0, eq), text = s.substr(eq + 1);
+    // The argument as a message shows it: quoted, escaped, invalid UTF-8 replaced.
+    std::string shown = json(s).dump(-1, ' ', false, json::error_handler_t::replace);
+    if (shown.size() > 60) shown = shown.substr(0, 57) + "...";
+    try {
+      (void)json(s).dump(); // throws on invalid UTF-8
+    } catch (const json::type_error&) {
+      throw std::runtime_error("--set " + shown + ": not valid UTF-8 text");
+    }
     json value;
     try {
-      value = json::parse(text);
-    } catch (const json::parse_error&) {
-      value = text; // a bare word is a string
+      value = parse_json_strictly(text, "--set " + shown, true);
+    } catch (const JsonSyntaxError& e) {
+      if (e.literal) throw; // NaN, Infinity
+      value = text;         // a bare word is a string
     }
     // An array index past the end would make nlohmann fill the gap with nulls, and validation
     // would then blame an entry the user never named: say which index and how many there are.
@@ -95,7 +87,7 @@ int resolve(json& scene, const std::string& file) {
   if (scene.contains("dimension")) {
     const json& d = scene["dimension"];
     if (!d.is_number_integer() || (d.get<int>() != 2 && d.get<int>() != 3))
-      throw SceneError(file, "/dimension", "must be 2 or 3 (got " + d.dump() + ")");
+      throw SceneError(file, "/dimension", "must be 2 or 3 (got " + brief(d) + ")");
     dim = d.get<int>();
   }
   validate(scene, scene_schema(), file, "", dim);
@@ -187,7 +179,7 @@ std::shared_ptr<const Mesh<D>> make_mesh(const json& m, const std::string& file,
     for (size_t i = 0; i < V.size(); ++i) {
       if (int(V[i].size()) != D)
         throw SceneError(file, "/mesh/vertices/" + std::to_string(i),
-                         "must have " + std::to_string(D) + " coordinates (got " + V[i].dump() +
+                         "must have " + std::to_string(D) + " coordinates (got " + brief(V[i]) +
                              ")");
       X.col(i) = vec<D>(V[i]);
     }
@@ -197,13 +189,13 @@ std::shared_ptr<const Mesh<D>> make_mesh(const json& m, const std::string& file,
       if (int(E[e].size()) != D + 1)
         throw SceneError(file, p,
                          "must list " + std::to_string(D + 1) + " vertex indices (got " +
-                             E[e].dump() + ")");
+                             brief(E[e]) + ")");
       for (int k = 0; k <= D; ++k) {
         const json& v = E[e][k];
         if (!v.is_number_integer() || v.get<long>() < 0 || v.get<long>() >= long(V.size()))
           throw SceneError(file, p + "/" + std::to_string(k),
                            "must be a vertex index from 0 to " + std::to_string(V.size() - 1) +
-                               " (got " + v.dump() + ")");
+                               " (got " + brief(v) + ")");
         T(k, e) = v.get<int>();
       }
     }
@@ -325,7 +317,7 @@ std::vector<Vec<D>> spline_controls(const json& s, const Frame<D>& frame, const 
       const json& c = s["control_points"][k];
       if (int(c.size()) != D)
         throw SceneError(file, ptr + "/control_points/" + std::to_string(k),
-                         "must have " + std::to_string(D) + " coordinates (got " + c.dump() + ")");
+                         "must have " + std::to_string(D) + " coordinates (got " + brief(c) + ")");
       cps.push_back(vec<D>(c));
     }
   } else {

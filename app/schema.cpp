@@ -1,4 +1,5 @@
 #include "app/schema.hpp"
+#include "app/strict_json.hpp"
 
 #include <cmath>
 #include <sstream>
@@ -45,12 +46,6 @@ bool in_range(const Field& f, double v) {
   if (f.lo_open ? !(v > f.lo) : !(v >= f.lo)) return false;
   if (f.hi_open ? !(v < f.hi) : !(v <= f.hi)) return false;
   return true;
-}
-
-std::string got(const json& v) {
-  std::string s = v.dump();
-  if (s.size() > 40) s = s.substr(0, 37) + "...";
-  return " (got " + s + ")";
 }
 
 void check_number(const Field& f, const json& v, bool integer, const std::string& file,
@@ -176,13 +171,13 @@ void validate(json& j, const Schema& schema, const std::string& file, const std:
     for (auto& f : it->second) fields.push_back(&f);
   }
   for (auto& [key, value] : j.items()) {
-    if (key == schema.discriminator) continue;
+    if (!schema.discriminator.empty() && key == schema.discriminator) continue;
     bool known = false;
     for (auto* f : fields) known = known || f->key == key;
     if (!known) {
       std::string keys;
       for (auto* f : fields) keys += (keys.empty() ? "" : ", ") + f->key;
-      throw SceneError(file, ptr + "/" + key, "unknown key; allowed here: " + keys);
+      throw SceneError(file, ptr + "/" + pointer_token(key), "unknown key; allowed here: " + keys);
     }
   }
   for (auto* f : fields) {

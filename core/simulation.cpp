@@ -996,7 +996,18 @@ template <int D> void Simulation<D>::fail(const std::string& what, const Points&
       if (!(strain <= worst)) worst = strain, where = s.name + " segment " + std::to_string(i);
     }
   if (!where.empty()) os << "; largest spline strain " << worst << " in " << where;
-  os << " (try a smaller dt or the implicit integrator)";
+  // Advice that fits the integrator in use.
+  switch (spec_.integrator) {
+  case Integrator::SymplecticEuler:
+    os << " (try a smaller dt or the implicit integrator)";
+    break;
+  case Integrator::ImplicitEuler:
+    os << " (try a smaller dt, or more Newton iterations per step: integrator/newton_iterations)";
+    break;
+  case Integrator::Static:
+    os << " (try smaller load increments or a softer activation)";
+    break;
+  }
   throw NumericalError(os.str());
 }
 
@@ -1054,7 +1065,11 @@ template <int D> void Simulation<D>::step() {
 
 template <int D> double Simulation<D>::energy_limit() const {
   if (spec_.energy_limit > 0) return spec_.energy_limit;
-  return 1e3 * (energy0_ + capacity_max_ + work_scale_) + 1e-300;
+  // The floor: the elastic energy of the whole body at a uniform strain of 1e-3 (E eps^2 / 2 per
+  // unit volume), so that a passive body at rest, whose energy is round-off, is not a failure.
+  const double volume = mass_.sum() / spec_.material.density;
+  const double floor = 0.5 * spec_.material.youngs * 1e-6 * volume;
+  return 1e3 * (energy0_ + capacity_max_ + work_scale_) + floor;
 }
 
 template <int D> void Simulation<D>::check_energy() {

@@ -92,8 +92,10 @@ template <int D> struct SimulationSpec {
   /// Energy guard: the run stops when total_energy() (kinetic + elastic + spline, plus what the
   /// force fields hold) exceeds this bound [J]. 0: automatic, 1000 x (initial energy + the most
   /// the splines can store at their activation, sum k_i/2 ((1 - alpha_i) l0_i)^2, + the work of
-  /// loads and gravity over one body size). The initial energy is the largest total energy seen
-  /// at construction, at add_force_field() and at set_state().
+  /// loads and gravity over one body size), plus a floor: the body's elastic energy at a uniform
+  /// strain of 1e-3 (E 1e-6 V / 2), so that a passive body at rest is never a failure. The
+  /// initial energy is the largest total energy seen at construction, at add_force_field() and
+  /// at set_state().
   /// < 0: off. Checked every `guard_every` steps.
   double energy_limit = 0;
   int guard_every = 10;

@@ -135,7 +135,27 @@ TEST_CASE("an explicit run far above the stable dt stops with a one-line diagnos
   CHECK(sim.x().allFinite());
   CHECK(sim.v().allFinite());
   CHECK(sim.time() == doctest::Approx(kept * b.spec.dt));
+  CHECK(what.find("(try a smaller dt or the implicit integrator)") != std::string::npos);
   MESSAGE("explicit at dt = 1e-2: ", what);
+}
+
+TEST_CASE("a passive body at rest never trips the automatic energy guard") {
+  // The fuzzer's reproducer (issue 13, item 8): no splines, no loads, the body at rest. Its
+  // energy is round-off (1.9e-30 J at step 10); the bound used to be 1e-300 J.
+  for (const Integrator integrator : {Integrator::SymplecticEuler, Integrator::ImplicitEuler})
+    for (const ElasticModel model : {ElasticModel::Linear, ElasticModel::Corotational}) {
+      Bar b;
+      b.spec.splines.clear();
+      b.spec.integrator = integrator;
+      b.spec.material.model = model;
+      b.spec.dt = integrator == Integrator::SymplecticEuler ? 1e-4 : 1e-3;
+      P2 x0 = b.mesh->rest();
+      x0 += 1e-12 * P2::Random(2, x0.cols()); // round-off-sized disturbances
+      Simulation<2> sim(b.mesh, b.spec);
+      sim.set_state(x0, P2::Zero(2, x0.cols()));
+      CHECK_NOTHROW(for (int k = 0; k < 200; ++k) sim.step());
+      CHECK(sim.timing().guard_checks >= 20);
+    }
 }
 
 TEST_CASE("a non-finite step names step, stage, element and segment, and keeps the state") {
@@ -213,7 +233,9 @@ TEST_CASE("the energy guard fires on real energy growth before the divergence gu
   double work = 0;
   for (int v = 0; v < b.mesh->n_vertices(); ++v)
     work += (b.spec.loads.col(v) + el.masses()[v] * b.spec.gravity).norm() * size;
-  const double bound = 1000 * (E_initial + capacity + work);
+  // ... plus the floor: the elastic energy at a uniform strain of 1e-3, E 1e-6 V / 2.
+  const double volume = el.masses().sum() / b.spec.material.density;
+  const double bound = 1000 * (E_initial + capacity + work) + 0.5 * 1e5 * 1e-6 * volume;
 
   std::vector<double> checked_energy; // total energy at every guard check that passed
   std::vector<P2> checked_x;
@@ -232,6 +254,10 @@ TEST_CASE("the energy guard fires on real energy growth before the divergence gu
   CHECK(what.find("energy") != std::string::npos);
   CHECK(what.find("non-finite") == std::string::npos);
   CHECK(what.find("diverging") == std::string::npos);
+  // Advice for the integrator in use (implicit Euler here).
+  CHECK(what.find("more Newton iterations per step: integrator/newton_iterations") !=
+        std::string::npos);
+  CHECK(what.find("the implicit integrator") == std::string::npos);
   CHECK(number_after(what, "element") >= 0);
   CHECK(number_after(what, "segment") >= 0);
   // It took real growth: many checks passed, the energy rose steadily up to the bound.
