@@ -6,6 +6,7 @@
 //                   [--out DIR] [--set /json/pointer=value ...]
 //   actspline params            every scene parameter with default, unit and range (Markdown)
 #include "app/figure.hpp"
+#include "app/output_dir.hpp"
 #include "app/run.hpp"
 #include "app/scene_io.hpp"
 #include "app/scene_schema.hpp"
@@ -156,6 +157,9 @@ int run_command(int argc, char** argv) {
   opt.out_dir = args.out_dir;
   opt.progress = true;
   const std::string& file = args.scene_file;
+  const OutputDir out(opt.out_dir); // created, locked, cleared of a killed run's temporaries
+  opt.run_id = out.run_id();
+  opt.removed_temporaries = out.removed();
   const json report = dim == 2 ? run<2>(build_scene<2>(j, file), file, opt)
                                : run<3>(build_scene<3>(j, file), file, opt);
   std::printf("%s: %ld steps of %g s in %.3f s; wrote %s/report.json\n", file.c_str(),
@@ -295,6 +299,14 @@ int main(int argc, char** argv) {
   } catch (const actspline::app::SceneError& e) {
     std::fprintf(stderr, "actspline: %s\n", e.what());
     return 2;
+  } catch (const actspline::app::OutputError& e) {
+    // Say what was written before the failure (the report is written last).
+    const auto& w = actspline::app::written_files();
+    std::string done =
+        w.empty() ? "nothing was written"
+                  : std::to_string(w.size()) + " file(s) written before it, the last " + w.back();
+    std::fprintf(stderr, "actspline: %s; %s\n", e.what(), done.c_str());
+    return 1;
   } catch (const std::filesystem::filesystem_error& e) {
     std::fprintf(stderr, "actspline: %s\n", e.what());
     return 1;

@@ -1,4 +1,5 @@
 #include "app/outputs.hpp"
+#include "app/output_dir.hpp"
 
 #include "app/run.hpp"
 #include "app/scene_io.hpp"
@@ -124,19 +125,31 @@ void share_box(const std::vector<Snapshot<3>>& frames, render::FigureOptions& op
 
 void write_file_atomically(const std::string& path,
                            const std::function<void(const std::string& tmp)>& write) {
+  // Every failure here is an OutputError naming the file (exit status 1).
   const fs::path p(path);
-  if (p.has_parent_path()) fs::create_directories(p.parent_path());
+  std::error_code ec;
+  if (p.has_parent_path() && (fs::create_directories(p.parent_path(), ec), ec))
+    throw OutputError(path + ": cannot create its directory (" + ec.message() + ")");
   const fs::path tmp = p.parent_path() / ("." + p.stem().string() + ".tmp" +
                                           std::to_string(::getpid()) + p.extension().string());
+  auto fail = [&](const std::string& why) {
+    fs::remove(tmp, ec);
+    throw OutputError(path + ": cannot write the file (" + why + ")");
+  };
   try {
     write(tmp.string());
-    if (!fs::exists(tmp)) throw std::runtime_error(path + ": nothing was written");
-    fs::rename(tmp, p);
-  } catch (...) {
-    std::error_code ec;
+  } catch (const OutputError&) {
     fs::remove(tmp, ec);
     throw;
+  } catch (const std::exception& e) {
+    std::string why = e.what();
+    if (why.rfind(path + ": ", 0) == 0) why = why.substr(path.size() + 2);
+    fail(why);
   }
+  if (!fs::exists(tmp, ec)) fail("nothing was written");
+  fs::rename(tmp, p, ec);
+  if (ec) fail(ec.message());
+  written_files().push_back(path);
 }
 
 std::string base64(const std::string& in) {

@@ -4,9 +4,11 @@
 #include "app/scene_io.hpp"
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <unistd.h>
@@ -20,7 +22,7 @@ void write_atomically(const std::string& path, const std::string& text) {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     out << text;
     out.flush();
-    if (!out) throw std::runtime_error(path + ": cannot write the file");
+    if (!out) throw std::runtime_error(errno ? std::strerror(errno) : "the stream failed");
   });
 }
 
@@ -298,8 +300,18 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
   report["status"] = failure.empty() ? "ok" : "failed";
   if (!failure.empty()) report["error"] = failure;
 
-  if (scene.outputs.state || !failure.empty())
-    write_atomically(opt.out_dir + "/state.json", state(sim).dump(1) + "\n");
+  // The pair: the state first, the report last (the commit record), both with the run id; a
+  // run without a state removes an older run's (app/output_dir.hpp).
+  if (!opt.run_id.empty()) report["run_id"] = opt.run_id;
+  if (!opt.removed_temporaries.empty()) report["removed_temporaries"] = opt.removed_temporaries;
+  if (scene.outputs.state || !failure.empty()) {
+    json st = state(sim);
+    if (!opt.run_id.empty()) st["run_id"] = opt.run_id;
+    write_atomically(opt.out_dir + "/state.json", st.dump(1) + "\n");
+  } else {
+    std::error_code ec;
+    std::filesystem::remove(opt.out_dir + "/state.json", ec);
+  }
   write_atomically(opt.out_dir + "/report.json", report.dump(2) + "\n");
   if (!failure.empty()) throw NumericalError(failure);
   return report;

@@ -5,6 +5,7 @@
 #include "app/schema.hpp"
 
 #include <string>
+#include <vector>
 
 namespace actspline::app {
 
@@ -12,6 +13,8 @@ struct RunOptions {
   std::string out_dir;   ///< where report.json and state.json go
   long steps = -1;       ///< overrides the scene's duration / dt when >= 0
   bool progress = false; ///< progress line on stderr
+  std::string run_id;    ///< written into report.json and state.json (OutputDir::run_id)
+  std::vector<std::string> removed_temporaries; ///< reported (OutputDir::removed)
 };
 
 /// Runs the scene and writes DIR/report.json (and DIR/state.json), and the figure outputs the

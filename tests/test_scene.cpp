@@ -237,8 +237,11 @@ TEST_CASE("a run writes its report and state, repeatably, and --set and --steps 
   const fs::path a = temp_dir() / "run_a", b = temp_dir() / "run_b", c = temp_dir() / "run_c";
   REQUIRE(run_cli("run " + f + " --out " + a.string()).status == 0);
   REQUIRE(run_cli("run " + f + " --out " + b.string()).status == 0);
-  // Same scene, same numbers: the state is bit-identical between runs.
-  CHECK(slurp(a / "state.json") == slurp(b / "state.json"));
+  // Same scene, same numbers: the state is bit-identical between runs (but for the run's id).
+  json sa = json::parse(slurp(a / "state.json")), sb = json::parse(slurp(b / "state.json"));
+  CHECK(sa["run_id"] != sb["run_id"]);
+  sa.erase("run_id"), sb.erase("run_id");
+  CHECK(sa.dump() == sb.dump());
   const json ra = json::parse(slurp(a / "report.json"));
   CHECK(ra["status"] == "ok");
   CHECK(ra["steps"] == 10);
@@ -260,7 +263,8 @@ TEST_CASE("a run writes its report and state, repeatably, and --set and --steps 
   CHECK(rc["metrics"]["max_displacement"].get<double>() < 1e-15);
   CHECK(ra["metrics"]["max_displacement"].get<double>() > 0.0);
   // No temporary files are left behind.
-  for (auto& e : fs::directory_iterator(a)) CHECK(e.path().extension() == ".json");
+  for (auto& e : fs::directory_iterator(a))
+    CHECK((e.path().extension() == ".json" || e.path().filename() == ".actspline.lock"));
 }
 
 TEST_CASE(
