@@ -64,6 +64,8 @@ double signed_area(const std::vector<Vec>& p) {
   return 0.5 * a;
 }
 
+constexpr double kMaxReachUnits = 1e4;
+
 void validate_body(int i, const RigidBodySpec& b, double units) {
   // Box2D welds polygon corners closer than half its linear slop and its solver assumes shapes
   // well above the slop: ask for at least 2 slops (in metres: 2 b2_linearSlop / units).
@@ -128,8 +130,31 @@ void validate_body(int i, const RigidBodySpec& b, double units) {
     if (b.dynamic) bad_body(i, b, "dynamic must be false: edges have no area, hence no mass");
     break;
   }
-  if (b.dynamic && !(b.density > 0 && std::isfinite(b.density)))
-    bad_body(i, b, "density must be > 0 for a dynamic body (got " + str(b.density) + " kg/m^2)");
+  // Box2D computes in float: beyond about 1e4 units from the origin a float's spacing (1e-3
+  // units) nears its contact tolerance (b2_linearSlop, 5e-3 units) and its time-of-impact
+  // iteration can fail an assertion (a wall 1e9 m thick around a dynamic circle did, in
+  // b2_time_of_impact.cpp). Every point of every shape must lie within that reach.
+  {
+    double r = 0; // the farthest point of the shape from the body origin [m]
+    if (b.shape == Shape::Box) r = 0.5 * b.size.norm();
+    if (b.shape == Shape::Circle) r = b.radius;
+    for (const auto& p : b.vertices)
+      r = std::max(r, p.norm() + (b.shape == Shape::Edge ? b.radius : 0));
+    const double reach = kMaxReachUnits / units;
+    if (!(b.position.norm() + r <= reach))
+      bad_body(i, b,
+               "reaches " + str(b.position.norm() + r) +
+                   " m from the origin; Box2D's float "
+                   "coordinates allow at most " +
+                   str(reach) + " m (" + str(kMaxReachUnits) + " units at box2d_units_per_metre " +
+                   str(units) + ")");
+  }
+  if (b.dynamic && !(b.density > 0 && std::isfinite(b.density) && b.density <= 1e6))
+    bad_body(i, b,
+             "density must be > 0 and <= 1e6 kg/m^2 for a dynamic body (got " + str(b.density) +
+                 " kg/m^2)");
+  if (b.dynamic && !(b.velocity.norm() <= 1e3 && std::abs(b.angular_velocity) <= 1e4))
+    bad_body(i, b, "velocity must be at most 1000 m/s and angular_velocity 10^4 rad/s");
   if (!(b.ground_friction >= 0 && std::isfinite(b.ground_friction)))
     bad_body(i, b, "ground_friction must be >= 0 (got " + str(b.ground_friction) + ")");
   if (!b.dynamic && b.ground_friction > 0)

@@ -15,6 +15,7 @@
 #include <functional>
 #include <limits>
 #include <memory>
+#include <random>
 #include <set>
 #include <string>
 
@@ -557,4 +558,101 @@ TEST_CASE("energy guard with a rigid world: a failed check rolls the Box2D bodie
   CHECK(now.angle == start.angle);
   CHECK((now.velocity - start.velocity).norm() == 0);
   CHECK(start.velocity.x() == doctest::Approx(-1.0));
+}
+
+TEST_CASE("fuzzed rigid worlds: every input is refused with an Error or steps without an "
+          "assertion") {
+  // A libFuzzer-style driver of the rigid world (issue 13, item 1b): random shapes, sizes and
+  // positions log-uniform over ranges that straddle the limits (1e-4 .. 1e5 m), densities,
+  // velocities, arenas, with non-finite values mixed in; each world either fails validation with
+  // actspline::Error or runs 20 steps of a soft bar among its bodies. A Box2D assertion would abort
+  // this process. The seed is fixed: the same 2000 worlds every run.
+  std::mt19937 rng(20261215);
+  std::uniform_real_distribution<double> u(0, 1);
+  auto logu = [&](double lo, double hi) { return lo * std::pow(hi / lo, u(rng)); };
+  auto value = [&](double lo, double hi) {
+    const double r = u(rng);
+    if (r < 0.02) return std::numeric_limits<double>::quiet_NaN();
+    if (r < 0.04) return std::numeric_limits<double>::infinity();
+    return (u(rng) < 0.5 ? -1 : 1) * logu(lo, hi);
+  };
+  const auto mesh = rect_mesh(0.4, 0.08, 8, 2);
+  int refused = 0, stepped = 0;
+  for (int trial = 0; trial < 2000; ++trial) {
+    RigidWorldSpec ws;
+    const int nb = int(u(rng) * 4);
+    for (int k = 0; k < nb; ++k) {
+      RigidBodySpec b;
+      b.shape = RigidBodySpec::Shape(int(u(rng) * 4));
+      b.dynamic = u(rng) < 0.5;
+      b.position = Vec2(value(1e-3, 1e4), value(1e-3, 1e4));
+      b.angle = value(1e-3, 1e3);
+      b.size = Vec2(std::abs(value(1e-4, 1e5)), std::abs(value(1e-4, 1e5)));
+      b.radius = std::abs(value(1e-4, 1e5));
+      const int nv = b.shape == RigidBodySpec::Shape::Edge ? 2 : 3 + int(u(rng) * 6);
+      const double R = logu(1e-4, 1e5);
+      for (int i = 0; i < nv; ++i) {
+        const double a = 2 * M_PI * (i + 0.3 * u(rng)) / nv;
+        b.vertices.emplace_back(R * std::cos(a), R * std::sin(a));
+      }
+      b.density = logu(1e-3, 1e8);
+      b.velocity = Vec2(value(1e-6, 1e6), value(1e-6, 1e6));
+      b.friction = u(rng) * 2;
+      ws.bodies.push_back(b);
+    }
+    if (u(rng) < 0.5) {
+      ws.arena.enabled = true;
+      const double half = logu(0.3, 1e5);
+      ws.arena.lower = Vec2(-half, -half);
+      ws.arena.upper = Vec2(half, half);
+      ws.arena.thickness = std::abs(value(1e-4, 1e5));
+    }
+    std::shared_ptr<RigidWorld> world;
+    try {
+      world = std::make_shared<RigidWorld>(*mesh, ws);
+    } catch (const actspline::Error&) {
+      ++refused;
+      continue;
+    }
+    SimulationSpec<2> spec;
+    spec.material = snake_material();
+    spec.integrator = Integrator::ImplicitEuler;
+    spec.dt = 1e-3;
+    spec.energy_limit = -1;
+    Simulation<2> sim(mesh, spec);
+    sim.add_force_field(world);
+    try {
+      for (int s = 0; s < 20; ++s) sim.step();
+    } catch (const NumericalError&) {
+      // a body flung into the bar may blow it up: a diagnosed failure, not a crash
+    }
+    ++stepped;
+  }
+  MESSAGE("fuzzed rigid worlds: ", refused, " refused by validation, ", stepped, " stepped");
+  CHECK(refused > 200);
+  CHECK(stepped > 200);
+}
+
+TEST_CASE("the fuzzer's reproducer: an arena wall 1e9 m thick is refused before Box2D sees it") {
+  // It used to abort the process in b2_time_of_impact.cpp:56 (float coordinates that far out).
+  RigidWorldSpec ws;
+  ws.arena.enabled = true;
+  ws.arena.lower = Vec2(-2, -2);
+  ws.arena.upper = Vec2(2, 2);
+  ws.arena.thickness = 1e9;
+  RigidBodySpec c;
+  c.shape = RigidBodySpec::Shape::Circle;
+  c.radius = 0.1;
+  c.dynamic = true;
+  c.position = Vec2(0, 0.5);
+  ws.bodies.push_back(c);
+  const auto mesh = rect_mesh(0.4, 0.08, 8, 2);
+  try {
+    RigidWorld w(*mesh, ws);
+    FAIL("no error");
+  } catch (const actspline::Error& e) {
+    CHECK(std::string(e.what()) ==
+          "rigid body 1 (\"wall_left\", box): reaches 1.61803e+09 m from the origin; Box2D's "
+          "float coordinates allow at most 1000 m (10000 units at box2d_units_per_metre 10)");
+  }
 }
