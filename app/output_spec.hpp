@@ -122,6 +122,8 @@ struct MeshInfo {
   double worst_radius_ratio = 0;                               ///< 3 r_in / r_circ (1: regular)
   int worst_tet = -1;
   std::vector<int> region; ///< per element (0 where the mesh has none)
+  /// A Gmsh file's skipped lower-dimensional elements: points, lines, triangles (3D).
+  std::vector<long long> skipped;
 };
 
 template <int D> struct LoadedScene : Scene<D> {

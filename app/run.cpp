@@ -116,6 +116,9 @@ template <int D> json metrics(const Simulation<D>& sim) {
 json mesh_json(const MeshInfo& m) {
   json j = {{"generator", m.generator}, {"seconds", m.seconds}};
   if (!m.cache_file.empty()) j["cache"] = {{"file", m.cache_file}, {"hit", m.from_cache}};
+  if (!m.skipped.empty())
+    j["skipped_elements"] = {
+        {"points", m.skipped[0]}, {"lines", m.skipped[1]}, {"triangles", m.skipped[2]}};
   if (m.has_quality)
     j["quality"] = {{"min_dihedral_deg", m.min_dihedral},
                     {"p01_dihedral_deg", m.p01_dihedral},
@@ -278,6 +281,14 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
   const json final_metrics = metrics(sim);
   if (const int inv = final_metrics["inverted_elements"]; inv > 0)
     warnings.push_back(std::to_string(inv) + " inverted element(s) at the end of the run");
+  if (!scene.mesh_info.skipped.empty()) {
+    const auto& k = scene.mesh_info.skipped;
+    if (k[0] + k[1] + k[2] > 0)
+      warnings.push_back("the mesh file's lower-dimensional elements were skipped: " +
+                         std::to_string(k[0]) + " point(s), " + std::to_string(k[1]) + " line(s)" +
+                         (D == 3 ? ", " + std::to_string(k[2]) + " triangle(s)" : std::string()) +
+                         " (report mesh/skipped_elements)");
+  }
   for (const auto& s : sim.splines())
     if (s.binding.fallbacks() > 0)
       warnings.push_back("spline " + s.name + ": " + std::to_string(s.binding.fallbacks()) +

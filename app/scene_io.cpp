@@ -206,6 +206,7 @@ std::shared_ptr<const Mesh<D>> make_mesh(const json& m, const std::string& file,
       auto g = read_gmsh<D>(p.string());
       X = g.X, T = g.T;
       info.region = g.region;
+      info.skipped = {g.skipped[0], g.skipped[1], g.skipped[2]};
     } catch (const Error& e) {
       throw SceneError(file, "/mesh/path", e.what());
     }

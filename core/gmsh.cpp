@@ -139,7 +139,29 @@ template <int D> struct Parser {
   std::vector<Node> nodes;
   std::unordered_map<long long, int> node_index;
   std::vector<RawElement<D>> elements;
-  long long other_same_dim = 0; ///< elements of dimension D that are not of type kType
+  std::array<long long, 3> lower{}; ///< skipped elements of dimension 0, 1, 2 (< D)
+
+  /// An element of another type than kType: lower-dimensional ones (boundary points, lines and,
+  /// in 3D, faces, which Gmsh writes with every mesh) are counted and skipped; anything else
+  /// would silently drop part of the body, so it is an error.
+  void other(long long tag, long long type) {
+    const int dim = element_dim(type);
+    if (dim >= 0 && dim < D) {
+      ++lower[size_t(dim)];
+      return;
+    }
+    if (dim < 0)
+      in.fail("element " + std::to_string(tag) + " has Gmsh type " + std::to_string(type) +
+              ", which this reader does not know (it reads " + kName + ", type " +
+              std::to_string(kType) + ")");
+    if (dim > D)
+      in.fail("element " + std::to_string(tag) + " is " + std::to_string(dim) + "D (Gmsh type " +
+              std::to_string(type) + ") in a " + std::to_string(D) + "D scene; set dimension to " +
+              std::to_string(dim) + " to read this mesh");
+    in.fail("element " + std::to_string(tag) + " has Gmsh type " + std::to_string(type) + ", a " +
+            std::to_string(D) + "D element other than " + kName +
+            " (quads or higher order are not supported; re-mesh with first-order simplices)");
+  }
   /// 4.1 $Entities: the first physical tag of each entity of dimension D.
   std::unordered_map<long long, long long> entity_physical;
 
@@ -229,8 +251,8 @@ template <int D> struct Parser {
                         std::to_string(ntags) + " tags and " + std::to_string(D + 1) + " nodes");
           add_element(tag, 3 + static_cast<size_t>(ntags), in.number(),
                       ntags > 0 ? in.integer(3, "a physical tag") : 0);
-        } else if (element_dim(type) == D) {
-          ++other_same_dim;
+        } else {
+          other(tag, type);
         }
       }
     } else {
@@ -254,8 +276,8 @@ template <int D> struct Parser {
             in.count(D + 2,
                      std::string("an element 'tag") + (D == 2 ? " n1 n2 n3'" : " n1 n2 n3 n4'"));
             add_element(in.integer(0, what), 1, in.number(), entity);
-          } else if (element_dim(type) == D) {
-            ++other_same_dim;
+          } else {
+            other(in.integer(0, what), type);
           }
         }
         seen += n;
@@ -356,9 +378,6 @@ template <int D> GmshMesh<D> read_gmsh(const std::string& path) {
   if (p.elements.empty()) {
     std::string msg = path + ": no elements of dimension " + std::to_string(D) + " (" +
                       Parser<D>::kName + ", Gmsh type " + std::to_string(Parser<D>::kType) + ")";
-    if (p.other_same_dim > 0)
-      msg += "; it has " + std::to_string(p.other_same_dim) + " elements of dimension " +
-             std::to_string(D) + " of other types (quads or higher order), which are not supported";
     throw Error(msg);
   }
 
@@ -381,6 +400,7 @@ template <int D> GmshMesh<D> read_gmsh(const std::string& path) {
     }
 
   GmshMesh<D> mesh;
+  for (int d = 0; d < D; ++d) mesh.skipped[size_t(d)] = p.lower[size_t(d)];
   mesh.X.resize(D, nv);
   for (size_t i = 0; i < p.nodes.size(); ++i) {
     if (new_index[i] < 0) continue;

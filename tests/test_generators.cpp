@@ -837,3 +837,58 @@ TEST_CASE_TEMPLATE("Gmsh reader errors name the file and line", Dim, D2, D3) {
                          (flat + ":12: element 4 is degenerate (zero area)").c_str(), Error);
   }
 }
+
+TEST_CASE_TEMPLATE("Gmsh reader: boundary elements are counted, other dropped elements are errors",
+                   Dim, D2, D3) {
+  // Issue 13, item 7: nothing is dropped silently.
+  constexpr int D = Dim::value;
+  const TempDir dir;
+  using actspline::read_gmsh;
+  const std::string head = "$MeshFormat\n2.2 0 8\n$EndMeshFormat\n";
+  const std::string nodes = D == 2 ? "$Nodes\n4\n1 0 0 0\n2 1 0 0\n3 0 1 0\n4 1 1 0\n$EndNodes\n"
+                                   : "$Nodes\n4\n1 0 0 0\n2 1 0 0\n3 0 1 0\n4 0 0 1\n$EndNodes\n";
+  const std::string simplex = D == 2 ? "9 2 0 1 2 3\n" : "9 4 0 1 2 3 4\n";
+  // Two points, three lines and (3D) one triangle beside the simplex: counted.
+  std::string els = "1 15 0 1\n2 15 0 2\n3 1 0 1 2\n4 1 0 2 3\n5 1 0 3 1\n";
+  if (D == 3) els += "6 2 0 1 2 3\n";
+  const std::string counted =
+      dir.file("counted.msh", head + nodes + "$Elements\n" + std::to_string(D == 2 ? 6 : 7) + "\n" +
+                                  els + simplex + "$EndElements\n");
+  const auto m = read_gmsh<D>(counted);
+  CHECK(m.T.cols() == 1);
+  CHECK(m.skipped[0] == 2);
+  CHECK(m.skipped[1] == 3);
+  CHECK(m.skipped[2] == (D == 3 ? 1 : 0));
+  // A quad (2D) or a prism (3D) beside the simplex: an error naming it and its line.
+  const std::string other = dir.file(
+      "other.msh", head + nodes + "$Elements\n2\n" + simplex +
+                       (D == 2 ? "10 3 0 1 2 4 3\n" : "10 6 0 1 2 3 4 1 2\n") + "$EndElements\n");
+  CHECK_THROWS_WITH_AS(
+      read_gmsh<D>(other),
+      (other + ":14: element 10 has Gmsh type " + (D == 2 ? "3" : "6") + ", a " +
+       std::to_string(D) + "D element other than " +
+       (D == 2 ? "3-node triangles" : "4-node tetrahedra") +
+       " (quads or higher order are not supported; re-mesh with first-order simplices)")
+          .c_str(),
+      Error);
+  // An unknown type.
+  const std::string unknown = dir.file("unknown.msh", head + nodes + "$Elements\n2\n" + simplex +
+                                                          "11 99 0 1\n$EndElements\n");
+  CHECK_THROWS_WITH_AS(read_gmsh<D>(unknown),
+                       (unknown +
+                        ":14: element 11 has Gmsh type 99, which this reader does not "
+                        "know (it reads " +
+                        (D == 2 ? "3-node triangles, type 2)" : "4-node tetrahedra, type 4)"))
+                           .c_str(),
+                       Error);
+  if constexpr (D == 2) {
+    // A tetrahedron in a 2D scene.
+    const std::string tet = dir.file("tet.msh", head + nodes + "$Elements\n2\n" + simplex +
+                                                    "12 4 0 1 2 3 4\n$EndElements\n");
+    CHECK_THROWS_WITH_AS(read_gmsh<2>(tet),
+                         (tet + ":14: element 12 is 3D (Gmsh type 4) in a 2D scene; set "
+                                "dimension to 3 to read this mesh")
+                             .c_str(),
+                         Error);
+  }
+}
