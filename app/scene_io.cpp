@@ -22,6 +22,10 @@
 namespace actspline::app {
 
 json read_json(const std::string& path) {
+  std::error_code ec;
+  const auto st = std::filesystem::status(path, ec);
+  if (!ec && std::filesystem::exists(st) && !std::filesystem::is_regular_file(st))
+    throw SceneError(path, "", "not a regular file (a directory, FIFO or device); give a file");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw SceneError(path, "", "cannot open the file");
   std::stringstream ss;

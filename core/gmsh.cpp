@@ -5,6 +5,7 @@
 #include <array>
 #include <charconv>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string_view>
@@ -19,8 +20,17 @@ namespace {
 /// with the line number kept for error messages.
 class Lines {
 public:
-  explicit Lines(const std::string& path) : path_(path), in_(path) {
+  explicit Lines(const std::string& path) : path_(path), in_(open(path)) {
     if (!in_) throw Error("cannot open mesh file '" + path + "'");
+  }
+  /// Opens only regular files: a FIFO or a device would block or never end.
+  static std::ifstream open(const std::string& path) {
+    std::error_code ec;
+    const auto st = std::filesystem::status(path, ec);
+    if (!ec && std::filesystem::exists(st) && !std::filesystem::is_regular_file(st))
+      throw Error("mesh file '" + path +
+                  "' is not a regular file (a directory, FIFO or device); give a .msh file");
+    return std::ifstream(path);
   }
 
   /// Advances to the next non-blank line; false at end of file.

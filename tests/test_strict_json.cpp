@@ -3,10 +3,15 @@
 // place, and values in messages cut short.
 #include "app/scene_io.hpp"
 #include "app/strict_json.hpp"
+#include "core/gmsh.hpp"
 
 #include <doctest/doctest.h>
 
+#include <filesystem>
 #include <string>
+
+#include <sys/stat.h>
+#include <unistd.h>
 
 using namespace actspline::app;
 
@@ -128,4 +133,35 @@ TEST_CASE("an empty key or one with a newline is an unknown key, printed on one 
   }
   CHECK(e.rfind("s.json: /material/you\\nngs: unknown key; allowed here: ", 0) == 0);
   CHECK(e.find('\n') == std::string::npos);
+}
+
+TEST_CASE("a FIFO, device or directory given as a scene or mesh is refused at once") {
+  // Opening a FIFO for reading would block until a writer came (issue 13, item 6).
+  const std::string dir =
+      std::filesystem::temp_directory_path() / ("actspline_fifo_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const std::string fifo = dir + "/scene.json";
+  REQUIRE(::mkfifo(fifo.c_str(), 0600) == 0);
+  std::string e;
+  try {
+    read_json(fifo);
+  } catch (const std::exception& x) {
+    e = x.what();
+  }
+  CHECK(e == fifo + ": not a regular file (a directory, FIFO or device); give a file");
+  try {
+    actspline::read_gmsh<2>(fifo);
+  } catch (const std::exception& x) {
+    e = x.what();
+  }
+  CHECK(e == "mesh file '" + fifo +
+                 "' is not a regular file (a directory, FIFO or device); give a .msh file");
+  try {
+    read_json("/dev/zero");
+  } catch (const std::exception& x) {
+    e = x.what();
+  }
+  CHECK(e == "/dev/zero: not a regular file (a directory, FIFO or device); give a file");
+  std::filesystem::remove_all(dir);
 }
