@@ -231,6 +231,7 @@ int figure_command(int argc, char** argv) {
   if (dim != 3 && (req.section || req.look == "section"))
     throw Usage("--section and --look section need a 3D scene");
   req.out_dir = args.out_dir;
+  const OutputDir out(req.out_dir, /*for_run=*/false); // locked: no run writes here meanwhile
   const std::string& file = args.scene_file;
   const auto written = dim == 2 ? figure(build_scene<2>(j, file), file, req)
                                 : figure(build_scene<3>(j, file), file, req);

@@ -5,11 +5,11 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
-#include <random>
 #include <regex>
 
 #include <fcntl.h>
 #include <sys/file.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 namespace actspline::app {
@@ -17,7 +17,7 @@ namespace actspline::app {
 namespace fs = std::filesystem;
 
 bool is_temporary_name(const std::string& name) {
-  static const std::regex re(R"(^\..*\.tmp[0-9]+(\.[A-Za-z0-9]+)?$)");
+  static const std::regex re(R"(^\..*\.actspline-tmp[0-9]+(\.[A-Za-z0-9]+)?$)");
   return std::regex_match(name, re);
 }
 
@@ -26,17 +26,24 @@ std::vector<std::string>& written_files() {
   return files;
 }
 
-OutputDir::OutputDir(const std::string& dir) : dir_(dir) {
+OutputDir::OutputDir(const std::string& dir, bool for_run) : dir_(dir) {
   std::error_code ec;
   fs::create_directories(dir, ec);
   if (ec || !fs::is_directory(dir))
     throw OutputError("--out " + dir + ": cannot create the directory (" +
                       (ec ? ec.message() : std::string("a file of that name exists")) + ")");
   const std::string lock = dir + "/.actspline.lock";
-  fd_ = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  // Not through a symbolic link, and only a regular file: the lock file is written to.
+  fd_ = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW | O_NONBLOCK, 0644);
   if (fd_ < 0)
-    throw OutputError("--out " + dir + ": cannot write into the directory (" +
+    throw OutputError("--out " + dir + ": cannot open its lock file .actspline.lock (" +
                       std::strerror(errno) + ")");
+  struct stat st {};
+  if (::fstat(fd_, &st) != 0 || !S_ISREG(st.st_mode)) {
+    ::close(fd_);
+    fd_ = -1;
+    throw OutputError("--out " + dir + ": .actspline.lock is not a regular file; remove it");
+  }
   if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
     char pid[32] = {};
     const ssize_t n = ::pread(fd_, pid, sizeof pid - 1, 0);
@@ -55,22 +62,23 @@ OutputDir::OutputDir(const std::string& dir) : dir_(dir) {
   for (const char* sub : {"", "/figures", "/frames", "/charts", "/vtk"}) {
     const fs::path d = dir + sub;
     if (!fs::is_directory(d, ec)) continue;
-    for (const auto& e : fs::directory_iterator(d, ec))
-      if (e.is_regular_file(ec) && is_temporary_name(e.path().filename().string())) {
-        if (fs::remove(e.path(), ec)) removed_.push_back(e.path().string());
+    for (fs::directory_iterator it(d, ec), end; !ec && it != end; it.increment(ec))
+      if (it->is_regular_file(ec) && is_temporary_name(it->path().filename().string())) {
+        if (fs::remove(it->path(), ec)) removed_.push_back(it->path().string());
       }
+    ec.clear();
   }
   // The report of an earlier run goes first: until this run writes its own (last of all), the
   // directory has no report, so none can stand beside this run's state.
-  fs::remove(dir + "/report.json", ec);
-  // A run id: the time and 32 random bits.
-  std::random_device rd;
+  if (for_run) fs::remove(dir + "/report.json", ec);
+  // A run id: the time in milliseconds, the pid and a counter (unique on this machine).
+  static int count = 0;
   const auto now = std::chrono::system_clock::now().time_since_epoch();
   char id[64];
   std::snprintf(
-      id, sizeof id, "%lld-%08x",
+      id, sizeof id, "%lld-%d-%d",
       static_cast<long long>(std::chrono::duration_cast<std::chrono::milliseconds>(now).count()),
-      static_cast<unsigned>(rd()));
+      int(::getpid()), ++count);
   run_id_ = id;
 }
 

@@ -25,7 +25,8 @@ public:
   /// Creates `dir` (and parents), takes its lock, removes leftover temporaries and the earlier
   /// run's report.json (this run writes its own last). Throws
   /// OutputError naming --out when it cannot, or when another run holds the lock.
-  explicit OutputDir(const std::string& dir);
+  /// `for_run` false (a figure): the lock and the clean-up only, the report stays.
+  explicit OutputDir(const std::string& dir, bool for_run = true);
   ~OutputDir();
   OutputDir(const OutputDir&) = delete;
   OutputDir& operator=(const OutputDir&) = delete;
@@ -40,7 +41,7 @@ private:
   int fd_ = -1;
 };
 
-/// Whether `name` is a temporary file of write_file_atomically: ".STEM.tmpPID.EXT".
+/// Whether `name` is a temporary file of write_file_atomically: ".STEM.actspline-tmpPID.EXT".
 bool is_temporary_name(const std::string& name);
 
 /// The files this process has written (renamed into place) so far, in order.

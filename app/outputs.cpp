@@ -130,7 +130,7 @@ void write_file_atomically(const std::string& path,
   std::error_code ec;
   if (p.has_parent_path() && (fs::create_directories(p.parent_path(), ec), ec))
     throw OutputError(path + ": cannot create its directory (" + ec.message() + ")");
-  const fs::path tmp = p.parent_path() / ("." + p.stem().string() + ".tmp" +
+  const fs::path tmp = p.parent_path() / ("." + p.stem().string() + ".actspline-tmp" +
                                           std::to_string(::getpid()) + p.extension().string());
   auto fail = [&](const std::string& why) {
     fs::remove(tmp, ec);

@@ -61,19 +61,19 @@ void apply_overrides(json& scene, const std::vector<std::string>& sets, const st
     for (std::size_t pos = 1; node && pos <= ptr.size();) {
       const std::size_t next = std::min(ptr.find('/', pos), ptr.size());
       const std::string token = ptr.substr(pos, next - pos);
-      if (node->is_array() && !token.empty() &&
-          token.find_first_not_of("0123456789") == std::string::npos &&
-          std::stoul(token) >= node->size())
+      // An index: digits only; more than 15 of them is past the end of any array.
+      const bool index =
+          !token.empty() && token.find_first_not_of("0123456789") == std::string::npos;
+      const std::size_t k = index && token.size() <= 15 ? std::stoul(token) : SIZE_MAX;
+      if (node->is_array() && index && k >= node->size())
         throw SceneError(file, at + "/" + token,
                          "--set: index " + token + " is past the end of " + at + " (it has " +
                              std::to_string(node->size()) +
                              (node->size() == 1 ? " entry)" : " entries)"));
       at += "/" + token;
       node = node->is_object() && node->contains(token) ? &(*node)[token]
-             : node->is_array() && !token.empty() &&
-                     token.find_first_not_of("0123456789") == std::string::npos
-                 ? &(*node)[std::stoul(token)]
-                 : nullptr;
+             : node->is_array() && index                ? &(*node)[k]
+                                                        : nullptr;
       pos = next + 1;
     }
     try {

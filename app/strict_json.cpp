@@ -6,6 +6,7 @@
 #include <map>
 #include <stdexcept>
 #include <string_view>
+#include <vector>
 
 namespace actspline::app {
 
@@ -51,7 +52,8 @@ public:
   /// Syntactically valid JSON text: duplicate keys and numbers out of range.
   void check_values() {
     i_ = 0, at_ = {};
-    value("");
+    if (t_.compare(0, 3, "\xEF\xBB\xBF") == 0) i_ = 3; // a UTF-8 byte-order mark, as nlohmann skips
+    value();
   }
 
   std::string located(const Place& p, const std::string& what) const {
@@ -62,6 +64,12 @@ public:
   }
   [[noreturn]] void fail(const Place& p, const std::string& what) const {
     throw std::runtime_error(located(p, what));
+  }
+  /// The JSON pointer of the value being scanned (built only for a message).
+  std::string pointer() const {
+    std::string p;
+    for (const auto& t : path_) p += "/" + t;
+    return p;
   }
   std::string place(const Place& p) const {
     return one_line_ ? "column " + std::to_string(p.col)
@@ -94,7 +102,7 @@ private:
     if (!escapes) return raw.substr(1, raw.size() - 2);
     return json::parse(raw).get<std::string>();
   }
-  void value(const std::string& ptr) {
+  void value() {
     skip_space();
     const char c = t_[i_];
     if (c == '{') {
@@ -107,13 +115,17 @@ private:
         const Place kp = at_;
         const std::string key = string_token();
         auto [it, fresh] = seen.emplace(key, kp);
-        if (!fresh)
+        if (!fresh) {
+          const std::string ptr = pointer();
           fail(kp, "duplicate key \"" + pointer_token(key) + "\" in " +
                        (ptr.empty() ? std::string("the top-level object") : ptr) + " (first at " +
                        place(it->second) + "); give each key once");
+        }
         skip_space();
         advance(); // :
-        value(ptr + "/" + pointer_token(key));
+        path_.push_back(pointer_token(key));
+        value();
+        path_.pop_back();
         skip_space();
         if (t_[i_] == ',') {
           advance();
@@ -126,8 +138,10 @@ private:
       advance();
       skip_space();
       if (t_[i_] == ']') return advance();
-      for (int k = 0;; ++k) {
-        value(ptr + "/" + std::to_string(k));
+      for (long k = 0;; ++k) {
+        path_.push_back(std::to_string(k));
+        value();
+        path_.pop_back();
         skip_space();
         if (t_[i_] == ',') {
           advance();
@@ -149,9 +163,11 @@ private:
     const std::string tok = t_.substr(start, i_ - start);
     if (c == '-' || std::isdigit(static_cast<unsigned char>(c))) {
       const double v = std::strtod(tok.c_str(), nullptr);
-      if (!std::isfinite(v))
+      if (!std::isfinite(v)) {
+        const std::string ptr = pointer();
         fail(p, (ptr.empty() ? std::string() : ptr + ": ") + "the number " + tok +
                     " is outside the range of a double (magnitude at most 1.8e308)");
+      }
     }
   }
 
@@ -160,6 +176,7 @@ private:
   const bool one_line_;
   std::size_t i_ = 0;
   Place at_;
+  std::vector<std::string> path_; // keys (escaped) and indices down to the value being scanned
 };
 
 /// The word of the text around byte `at` (letters, digits, '+', '-', '.').
@@ -193,7 +210,8 @@ json parse_json_strictly(const std::string& text, const std::string& where, bool
         ++p.col;
     }
     std::string msg = e.what();
-    const auto colon = msg.rfind(": ");
+    // nlohmann: "[json.exception.parse_error.101] parse error at line L, column C: WHAT".
+    const auto colon = msg.find(": ", msg.find("column"));
     if (colon != std::string::npos) msg = msg.substr(colon + 2);
     std::string word = word_at(text, at);
     for (char& c : word) c = char(std::tolower(static_cast<unsigned char>(c)));

@@ -53,28 +53,31 @@ int run_cli(const fs::path& out, const std::string& extra, std::string& err) {
 } // namespace
 
 TEST_CASE("temporary names are those write_file_atomically makes") {
-  CHECK(is_temporary_name(".report.tmp1234.json"));
-  CHECK(is_temporary_name(".bar-a-t0.100s.tmp99.png"));
-  CHECK(is_temporary_name(".flipbook.tmp7.html"));
+  CHECK(is_temporary_name(".report.actspline-tmp1234.json"));
+  CHECK(is_temporary_name(".bar-a-t0.100s.actspline-tmp99.png"));
+  CHECK(is_temporary_name(".flipbook.actspline-tmp7.html"));
   CHECK_FALSE(is_temporary_name("report.json"));
   CHECK_FALSE(is_temporary_name(".report.json"));
-  CHECK_FALSE(is_temporary_name("report.tmp12.json")); // not hidden
+  CHECK_FALSE(is_temporary_name(".notes.tmp1"));                 // a user's file
+  CHECK_FALSE(is_temporary_name("report.actspline-tmp12.json")); // not hidden
   CHECK_FALSE(is_temporary_name(".actspline.lock"));
 }
 
 TEST_CASE("an output directory is locked, cleared of temporaries and of the last report") {
   const fs::path d = fresh("lock");
   fs::create_directories(d / "figures");
-  for (const fs::path& p : {d / ".report.tmp99.json", d / "figures" / ".a.tmp5.png", d / "keep.txt",
-                            d / "report.json", d / "state.json"})
+  for (const fs::path& p :
+       {d / ".report.actspline-tmp99.json", d / "figures" / ".a.actspline-tmp5.png", d / "keep.txt",
+        d / ".notes.tmp1", d / "report.json", d / "state.json"})
     std::ofstream(p) << "x";
   std::string id;
   {
     const OutputDir out(d.string());
     CHECK(out.removed().size() == 2);
-    CHECK_FALSE(fs::exists(d / ".report.tmp99.json"));
-    CHECK_FALSE(fs::exists(d / "figures" / ".a.tmp5.png"));
+    CHECK_FALSE(fs::exists(d / ".report.actspline-tmp99.json"));
+    CHECK_FALSE(fs::exists(d / "figures" / ".a.actspline-tmp5.png"));
     CHECK(fs::exists(d / "keep.txt"));
+    CHECK(fs::exists(d / ".notes.tmp1"));
     CHECK_FALSE(fs::exists(d / "report.json")); // the commit record goes first
     CHECK(fs::exists(d / "state.json"));        // (without its report it is no result)
     id = out.run_id();
@@ -92,6 +95,16 @@ TEST_CASE("an output directory is locked, cleared of temporaries and of the last
   }
   const OutputDir again(d.string()); // released with the first
   CHECK(again.run_id() != id);
+}
+
+TEST_CASE("the lock file is not followed through a symbolic link") {
+  const fs::path d = fresh("symlink");
+  fs::create_directories(d);
+  const fs::path victim = d.string() + ".victim";
+  std::ofstream(victim) << "keep me";
+  fs::create_symlink(victim, d / ".actspline.lock");
+  CHECK_THROWS_AS(OutputDir(d.string()), OutputError);
+  CHECK(slurp(victim) == "keep me");
 }
 
 TEST_CASE("an --out that cannot be created is an error naming --out") {

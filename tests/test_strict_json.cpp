@@ -165,3 +165,28 @@ TEST_CASE("a FIFO, device or directory given as a scene or mesh is refused at on
   CHECK(e == "/dev/zero: not a regular file (a directory, FIFO or device); give a file");
   std::filesystem::remove_all(dir);
 }
+
+TEST_CASE("a byte-order mark does not hide a duplicate key or an overflow; parse messages keep "
+          "their description") {
+  CHECK(error_of("\xEF\xBB\xBF{\"a\": 1, \"a\": 2}").find("duplicate key \"a\"") !=
+        std::string::npos);
+  CHECK(error_of("\xEF\xBB\xBF[1e999]").find("the number 1e999 is outside the range") !=
+        std::string::npos);
+  const std::string m = error_of("[tru]");
+  CAPTURE(m);
+  CHECK(m.rfind("s.json:1:5: malformed JSON: syntax error while parsing value - invalid literal; "
+                "last read: '[tru]'",
+                0) == 0);
+}
+
+TEST_CASE("a --set index too long for a number is past the end, not a crash") {
+  json j = json::parse(R"({"splines": [1, 2]})");
+  std::string e;
+  try {
+    apply_overrides(j, {"/splines/99999999999999999999=1"}, "s.json");
+  } catch (const std::exception& x) {
+    e = x.what();
+  }
+  CHECK(e == "s.json: /splines/99999999999999999999: --set: index 99999999999999999999 is past "
+             "the end of /splines (it has 2 entries)");
+}
