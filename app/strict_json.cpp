@@ -102,6 +102,20 @@ private:
     if (!escapes) return raw.substr(1, raw.size() - 2);
     return json::parse(raw).get<std::string>();
   }
+  /// A child value under `token` of the pointer.
+  void child(std::string token) {
+    path_.push_back(std::move(token));
+    value();
+    path_.pop_back();
+  }
+  /// After an item: true at ',' (another follows), false at the closing bracket; either is
+  /// consumed.
+  bool another() {
+    skip_space();
+    const bool comma = t_[i_] == ',';
+    advance();
+    return comma;
+  }
   void value() {
     skip_space();
     const char c = t_[i_];
@@ -123,15 +137,8 @@ private:
         }
         skip_space();
         advance(); // :
-        path_.push_back(pointer_token(key));
-        value();
-        path_.pop_back();
-        skip_space();
-        if (t_[i_] == ',') {
-          advance();
-          continue;
-        }
-        return advance(); // }
+        child(pointer_token(key));
+        if (!another()) return; // }
       }
     }
     if (c == '[') {
@@ -139,15 +146,8 @@ private:
       skip_space();
       if (t_[i_] == ']') return advance();
       for (long k = 0;; ++k) {
-        path_.push_back(std::to_string(k));
-        value();
-        path_.pop_back();
-        skip_space();
-        if (t_[i_] == ',') {
-          advance();
-          continue;
-        }
-        return advance(); // ]
+        child(std::to_string(k));
+        if (!another()) return; // ]
       }
     }
     if (c == '"') {
