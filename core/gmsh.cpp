@@ -22,7 +22,11 @@ class Lines {
 public:
   explicit Lines(const std::string& path) : path_(path), in_(open(path)) {
     if (!in_) throw Error("cannot open mesh file '" + path + "'");
+    std::error_code ec;
+    size_ = std::filesystem::file_size(path, ec);
+    if (ec) size_ = 0;
   }
+  std::uintmax_t file_size() const { return size_; }
   /// Opens only regular files: a FIFO or a device would block or never end.
   static std::ifstream open(const std::string& path) {
     std::error_code ec;
@@ -91,6 +95,7 @@ public:
   }
 
 private:
+  std::uintmax_t size_ = 0;
   void split() {
     tokens_.clear();
     const std::string_view s(text_);
@@ -212,11 +217,16 @@ template <int D> struct Parser {
         in.count(4, bh);
         const long long n = in.integer(3, bh);
         if (n < 0) in.expected(bh);
-        std::vector<long long> tags(static_cast<size_t>(n));
-        for (auto& t : tags) {
+        // A node takes at least two lines of 2 bytes or more: a count the file cannot hold is an
+        // error before anything is allocated for it.
+        if (double(n) * 4 > double(in.file_size()))
+          in.fail("the node block announces " + std::to_string(n) + " nodes, more than the file (" +
+                  std::to_string(in.file_size()) + " bytes) can hold");
+        std::vector<long long> tags;
+        for (long long i = 0; i < n; ++i) {
           in.need("a node tag");
           in.count(1, "a node tag");
-          t = in.integer(0, "a node tag");
+          tags.push_back(in.integer(0, "a node tag"));
         }
         for (long long t : tags) {
           const char* what = "node coordinates 'x y z'";

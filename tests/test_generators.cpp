@@ -892,3 +892,16 @@ TEST_CASE_TEMPLATE("Gmsh reader: boundary elements are counted, other dropped el
                          Error);
   }
 }
+
+TEST_CASE("Gmsh reader: a node count the file cannot hold is an error before any allocation") {
+  // Issue 13, item 6: an MSH 4.1 block announcing 4e8 nodes took 3.1 GB and 10 s before failing.
+  const TempDir dir;
+  const std::string f =
+      dir.file("big.msh", "$MeshFormat\n4.1 0 8\n$EndMeshFormat\n$Nodes\n1 400000000 1 "
+                          "400000000\n2 1 0 400000000\n1\n$EndNodes\n");
+  CHECK_THROWS_WITH_AS(actspline::read_gmsh<2>(f),
+                       (f + ":6: the node block announces 400000000 nodes, more than the file (94 "
+                            "bytes) can hold")
+                           .c_str(),
+                       Error);
+}
