@@ -301,7 +301,7 @@ Schema make_integrator() {
        num("newton_tolerance", 1e-8, "", 0, 1, "relative residual that ends Newton early", true),
        integer("static_iterations", 50, 1, 1000, "static: Newton steps at most"),
        integer("threads", 1, 1, 256,
-               "threads of the element loops and of the sparse factorisation's BLAS"),
+               "threads of the element loops (factorisation and solves stay on one thread)"),
        boolean("implicit_splines", true,
                "implicit Euler: spline springs in the system matrix (W^T H B)"),
        choice("spline_jacobian", "local", {"exact", "local"},

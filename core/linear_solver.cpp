@@ -37,9 +37,8 @@ struct LinearSolver::Impl {
   void start() {
     if (started) return;
     cholmod_start(&common);
-    // Supernodal where the factor is dense enough to pay (CHOLMOD's switch: flops per entry of
-    // L). SUPERNODAL_SWITCH is a measurement hook for bench perf3d (see README, "The 3D step").
-    // CHOLMOD's own switch of 40 flops per entry of L: at 7,050 tets (143 per entry) the
+    // Supernodal where the factor is dense enough to pay, at CHOLMOD's own switch of 40 flops
+    // per entry of L: at 7,050 tets (143 per entry) the
     // supernodal factorisation measured 3.2x faster than the simplicial one (bench perf3d, with
     // OpenMP off as below), at 2,000 tets (about 40 per entry) the two within noise.
     common.supernodal = CHOLMOD_AUTO;

@@ -326,6 +326,7 @@ void Simulation<D>::total_force(const Points& x, const Points& v, double t, Poin
     // round-off), and Rayleigh's -b K v in the same product. The pass then only hands the
     // element blocks to the matrix, when it is assembled.
     if (K_linear_.rows() == 0) build_linear_stiffness();
+    const double kv = pass.V ? pass.kv_scale : 0.0; // Rayleigh's b, before the pass drops V
     if (k_scale != 0) {
       pass.forces = nullptr, pass.V = nullptr;
       elastic_.pass(x, active_, pass);
@@ -333,7 +334,7 @@ void Simulation<D>::total_force(const Points& x, const Points& v, double t, Poin
     const Eigen::Index n = x.size();
     lin_w_ = Eigen::Map<const Eigen::VectorXd>(x.data(), n) -
              Eigen::Map<const Eigen::VectorXd>(mesh_->rest().data(), n);
-    if (pass.V) lin_w_ += pass.kv_scale * Eigen::Map<const Eigen::VectorXd>(v.data(), n);
+    if (kv != 0) lin_w_ += kv * Eigen::Map<const Eigen::VectorXd>(v.data(), n);
     LinearSolver::symmetric_product(K_linear_, lin_w_, lin_f_);
     Eigen::Map<Eigen::VectorXd>(F.data(), n) -= lin_f_;
   } else {

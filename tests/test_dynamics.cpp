@@ -534,3 +534,31 @@ TEST_CASE_TEMPLATE("a body squashed flat through itself: the neo-hookean model r
   CHECK(nh->inverted_elements() == 0);
   CHECK(nh->elastic_energy() < 1e-3 * E0);
 }
+
+TEST_CASE_TEMPLATE("linear material: Rayleigh damping acts in every Newton iterate", T, D2, D3) {
+  // The linear model's force comes from its stored stiffness; the Newton residual (implicit
+  // splines re-assemble the matrix every iterate) must keep -b K v in it. A free body, set
+  // spinning, damped by b = 0.02 s: one Newton step and four to 1e-10 dissipate the same energy
+  // to within the linearisation of the spline (a few percent), and both far more than b = 0.
+  constexpr int D = T::value;
+  const auto mesh = free_bar<D>();
+  auto kinetic = [&](double b, int newton) {
+    SimulationSpec<D> spec = free_spec<D>(Transfer::Consistent, Integrator::ImplicitEuler);
+    spec.material.model = ElasticModel::Linear;
+    spec.material.rayleigh_stiffness = b;
+    spec.newton_iterations = newton;
+    spec.newton_tolerance = 1e-10;
+    Simulation<D> sim(mesh, spec);
+    typename Simulation<D>::Points v = sim.x();
+    v.setZero();
+    for (int j = 0; j < int(v.cols()); ++j)
+      v(0, j) = -mesh->rest()(1, j), v(1, j) = mesh->rest()(0, j);
+    sim.set_state(mesh->rest(), 0.5 * v);
+    for (int k = 0; k < 60; ++k) sim.step();
+    return sim.kinetic_energy();
+  };
+  const double one = kinetic(0.02, 1), four = kinetic(0.02, 4), undamped = kinetic(0, 4);
+  MESSAGE("KE after 60 steps: N=1 ", one, ", N=4 ", four, ", N=4 undamped ", undamped);
+  CHECK(std::abs(four - one) <= 0.05 * one);
+  CHECK(four < 0.9 * undamped);
+}
