@@ -21,6 +21,9 @@
 // too, without outputs, with 1 thread and all threads. The SCA real-time factor is the `sca`
 // suite's (not repeated here).
 //
+// Each case records the inverted elements at its end; a case with any is a warning (stderr and
+// perf3d.json `warnings`): its times are of a doubtful state.
+//
 // ACTSPLINE_PERF3D_CASES=substring runs only the cases whose name ("box 7050 corotational
 // dt=1/60 1thr") contains it (and no arm unless it contains "arm"): for profiling one case.
 //
@@ -168,6 +171,7 @@ json run_case(const bench::Options& opt, const Case& c, int warmup, int steps) {
             {"setup_s", setup_s}};
   r.update(time_steps<3>(sim, warmup, steps, nullptr));
   r["max_displacement_m"] = sim.max_displacement();
+  r["inverted_elements"] = sim.inverted_elements(); // at the end of the timed steps
   if (opt.progress)
     std::fprintf(stderr,
                  "  %-8s %6d tets %-12s dt=1/%-3.0f %d thr: %8.3f [%8.3f %8.3f] ms/step  "
@@ -202,6 +206,7 @@ json run_arm(const bench::Options& opt, int threads, int warmup, int steps) {
             {"steps", steps},
             {"mesh_from_cache", sc.mesh_info.from_cache}};
   r.update(time_steps<3>(sim, warmup, steps, sc.control));
+  r["inverted_elements"] = sim.inverted_elements();
   bench::progress(
       opt, "  arm " + std::to_string(sc.mesh->n_elements()) + " tets, " + std::to_string(threads) +
                " thr: " + std::to_string(r["step_ms"]["median"].get<double>()) + " ms/step");
@@ -385,7 +390,24 @@ json run_perf3d(const bench::Options& opt) {
     loglog(lines, "Co-rotational box, dt = 1/60 s, 1 thread: sub-stages", "stages.png");
   }
 
+  // A timing case whose body ended with inverted elements is timed on a doubtful state: say so.
+  json warnings = json::array();
+  auto check = [&](const json& r, const std::string& what) {
+    if (r.contains("inverted_elements") && r["inverted_elements"].get<int>() > 0)
+      warnings.push_back(what + ": " + std::to_string(r["inverted_elements"].get<int>()) +
+                         " inverted element(s) at the end of the timed steps");
+  };
+  for (const json& r : results)
+    check(r, r["shape"].get<std::string>() + " " + std::to_string(r["tets"].get<int>()) + " " +
+                 r["material"].get<std::string>() + " dt=1/" +
+                 std::to_string(int(std::lround(1 / r["dt"].get<double>()))) + " " +
+                 std::to_string(r["threads"].get<int>()) + "thr");
+  if (arm.is_array())
+    for (const json& r : arm) check(r, "arm " + std::to_string(r["threads"].get<int>()) + "thr");
+  for (const json& w : warnings)
+    std::fprintf(stderr, "bench perf3d: warning: %s\n", w.get<std::string>().c_str());
   json out = {{"benchmark", "perf3d"},
+              {"warnings", warnings},
               {"quick", opt.quick},
               {"what", "implicit 3D steps of a pinned cantilever under gravity (box and cylinder, "
                        "co-rotational and linear, dt = 1/60 s and 1/240 s, 1 thread and all): "
@@ -402,6 +424,7 @@ json run_perf3d(const bench::Options& opt) {
               {"charts", written}};
   bench::write_json(opt, "perf3d.json", out);
   json summary;
+  summary["warnings"] = warnings.size();
   for (const json& f : fits) summary["exponent"][series_key(f)] = f["exponent"];
   for (const json& r : results)
     if (r["shape"] == "box" && r["threads"] == 1 && r["dt"] == 1.0 / 60)
