@@ -21,6 +21,8 @@
 // too, without outputs, with 1 thread and all threads. The SCA real-time factor is the `sca`
 // suite's (not repeated here).
 //
+// The CG tolerance study (cg_tolerance_study) runs too; ACTSPLINE_PERF3D_CASES=cg runs it alone.
+//
 // Each case records the inverted elements at its end; a case with any is a warning (stderr and
 // perf3d.json `warnings`): its times are of a doubtful state.
 //
@@ -234,6 +236,60 @@ std::string series_key(const json& r) {
   return buf;
 }
 
+// What the CG tolerance costs in accuracy: the co-rotational box (7050 tets; quick: 240) run
+// for 65 steps at dt = 1/60 s with each tolerance, against the same run with a factorisation
+// every step (exact solves), beside the time step's own error (the exact run at dt/2 over the
+// same time). Errors: the largest vertex distance [m].
+json cg_tolerance_study(const bench::Options& opt) {
+  const Size size = opt.quick ? kQuickSizes.back() : Size{47, 5};
+  const auto mesh = make_mesh("box", size);
+  const int n = opt.quick ? 10 : 65;
+  auto final_x = [&](double tol, bool exact, double dt, int steps, double& ms) {
+    SimulationSpec<3> spec;
+    spec.material.youngs = 1e5, spec.material.poisson = 0.3, spec.material.density = 1000;
+    spec.material.model = ElasticModel::Corotational;
+    spec.gravity = Eigen::Vector3d(0, -9.81, 0);
+    spec.dt = dt;
+    spec.cg_tolerance = tol;
+    if (exact) spec.refactor = SimulationSpec<3>::Refactor::Always;
+    for (int j = 0; j < mesh->n_vertices(); ++j)
+      if (mesh->rest()(0, j) < 1e-9) spec.pinned.push_back(j);
+    Simulation<3> sim(mesh, spec);
+    const bench::Stopwatch sw;
+    for (int k = 0; k < steps; ++k) sim.step();
+    ms = 1e3 * sw.seconds() / steps;
+    return Simulation<3>::Points(sim.x());
+  };
+  double ms = 0;
+  const auto exact = final_x(1e-4, true, 1.0 / 60, n, ms);
+  const double exact_ms = ms;
+  const auto half = final_x(1e-4, true, 1.0 / 120, 2 * n, ms);
+  json rows = json::array();
+  for (double tol : {1e-2, 1e-3, 1e-4, 1e-6, 1e-10}) {
+    const auto x = final_x(tol, false, 1.0 / 60, n, ms);
+    rows.push_back({{"cg_tolerance", tol},
+                    {"error_vs_exact_m", (x - exact).colwise().norm().maxCoeff()},
+                    {"ms_per_step", ms}});
+    char line[160];
+    std::snprintf(line, sizeof line, "  CG tolerance %g: max |x - x_exact| %.3g m, %.3g ms/step",
+                  tol, rows.back()["error_vs_exact_m"].get<double>(), ms);
+    bench::progress(opt, line);
+  }
+  const double time_error = (exact - half).colwise().norm().maxCoeff();
+  char line[160];
+  std::snprintf(line, sizeof line,
+                "  the time step's own error (dt against dt/2): %.3g m; exact solves %.3g ms/step",
+                time_error, exact_ms);
+  bench::progress(opt, line);
+  return {{"tets", mesh->n_elements()},
+          {"steps", n},
+          {"dt", 1.0 / 60},
+          {"max_displacement_m", (exact - mesh->rest()).colwise().norm().maxCoeff()},
+          {"time_error_dt_vs_half_m", time_error},
+          {"exact_ms_per_step", exact_ms},
+          {"tolerances", rows}};
+}
+
 json run_perf3d(const bench::Options& opt) {
   namespace fs = std::filesystem;
   const int hw = std::max(1, int(std::thread::hardware_concurrency()));
@@ -390,6 +446,7 @@ json run_perf3d(const bench::Options& opt) {
     loglog(lines, "Co-rotational box, dt = 1/60 s, 1 thread: sub-stages", "stages.png");
   }
 
+  const json cg = !filter || std::strstr(filter, "cg") ? cg_tolerance_study(opt) : json(nullptr);
   // A timing case whose body ended with inverted elements is timed on a doubtful state: say so.
   json warnings = json::array();
   auto check = [&](const json& r, const std::string& what) {
@@ -420,6 +477,7 @@ json run_perf3d(const bench::Options& opt) {
               {"fits", fits},
               {"thread_speedup", speedup},
               {"arm", arm},
+              {"cg_tolerance", cg},
               {"sca", "see the sca suite (sca.json: real_time_factor)"},
               {"charts", written}};
   bench::write_json(opt, "perf3d.json", out);
