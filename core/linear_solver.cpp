@@ -38,9 +38,10 @@ struct LinearSolver::Impl {
     if (started) return;
     cholmod_start(&common);
     // Supernodal where the factor is dense enough to pay, at CHOLMOD's own switch of 40 flops
-    // per entry of L: at 7,050 tets (143 per entry) the
-    // supernodal factorisation measured 3.2x faster than the simplicial one (bench perf3d, with
-    // OpenMP off as below), at 2,000 tets (about 40 per entry) the two within noise.
+    // per entry of L: at 7,050 tets (143 per entry) the supernodal factorisation measured 3.2x
+    // faster than the simplicial one (bench perf3d with the switch set by hand to 40 and to 1e9:
+    // 1.56 against 4.99 ms of factorisation per step, OpenMP off as below); at 2,000 tets (about
+    // 40 per entry) the two were within noise.
     common.supernodal = CHOLMOD_AUTO;
     common.supernodal_switch = 40;
     common.print = 0;
