@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace actspline {
 
@@ -24,19 +25,21 @@ Spline<D>::Spline(std::vector<Vec> control_points, Basis basis)
 
 namespace {
 
-// Cox-de Boor: values (and first derivatives) of all B-spline basis functions of degree p at u.
-void bspline_basis(const std::vector<double>& t, int p, int K, double u, Eigen::VectorXd& N,
-                   Eigen::VectorXd* dN) {
+// Cox-de Boor: the p + 1 B-spline basis functions of degree p (<= 3) that are non-zero at u,
+// N_{first..first+p}(u), and their first derivatives. The span is found by bisection, so an
+// evaluation costs O(log K), not O(K), and a whole spline's set-up stays O(K log K).
+int bspline_local(const std::vector<double>& t, int p, int K, double u, double* Nd, double* dN) {
   // Span index s with t[s] <= u < t[s+1], u = 1 belonging to the last non-empty span.
-  int s = p;
-  while (s + 1 < K && u >= t[s + 1]) ++s;
+  const int s =
+      p + int(std::upper_bound(t.begin() + p + 1, t.begin() + K, u) - (t.begin() + p + 1));
   // Triangular table of degree-0..p functions that are non-zero on span s.
-  std::vector<double> left(p + 1), right(p + 1), Nd(p + 1, 0.0), Nprev(p + 1, 0.0);
+  double left[4] = {}, right[4] = {}, Nprev[4] = {};
+  for (int r = 0; r <= p; ++r) Nd[r] = 0.0;
   Nd[0] = 1.0;
   for (int j = 1; j <= p; ++j) {
     left[j] = u - t[s + 1 - j];
     right[j] = t[s + j] - u;
-    Nprev = Nd;
+    for (int r = 0; r <= p; ++r) Nprev[r] = Nd[r];
     double saved = 0.0;
     for (int r = 0; r < j; ++r) {
       const double tmp = Nprev[r] / (right[r + 1] + left[j - r]);
@@ -45,27 +48,24 @@ void bspline_basis(const std::vector<double>& t, int p, int K, double u, Eigen::
     }
     Nd[j] = saved;
   }
-  N.setZero(K);
-  for (int r = 0; r <= p; ++r) N[s - p + r] = Nd[r];
   if (dN) {
     // Derivative from the degree p-1 values held in Nprev: N'_{i,p} = p (N_{i,p-1}/(t_{i+p}-t_i)
     // - N_{i+1,p-1}/(t_{i+p+1}-t_{i+1})).
-    dN->setZero(K);
-    if (p == 0) return;
     for (int r = 0; r <= p; ++r) {
       const int i = s - p + r;
       double v = 0.0;
-      if (r >= 1) {
+      if (p > 0 && r >= 1) {
         const double den = t[i + p] - t[i];
         if (den > 0) v += Nprev[r - 1] / den;
       }
-      if (r <= p - 1) {
+      if (p > 0 && r <= p - 1) {
         const double den = t[i + p + 1] - t[i + 1];
         if (den > 0) v -= Nprev[r] / den;
       }
-      (*dN)[i] = p * v;
+      dN[r] = p * v;
     }
   }
+  return s - p;
 }
 
 // Catmull-Rom piece weights for the four points (P_{j-1}, P_j, P_{j+1}, P_{j+2}) at local tau.
@@ -87,95 +87,87 @@ void piece(double u, int pieces, int& j, double& tau) {
   tau = x - j;
 }
 
-// Adds Catmull-Rom piece weights into the global vector; the phantom end points
-// P_{-1} = 2 P_0 - P_1 and P_K = 2 P_{K-1} - P_{K-2} keep the weights a partition of unity.
-void scatter_cr(const Eigen::Vector4d& w, int j, int K, Eigen::VectorXd& out) {
+// Adds Catmull-Rom piece weights into the local weights of indices first..first+3; the phantom
+// end points P_{-1} = 2 P_0 - P_1 and P_K = 2 P_{K-1} - P_{K-2} keep the weights a partition of
+// unity (and stay inside that range: first = max(0, j - 1) and j <= K - 2).
+void scatter_cr(const Eigen::Vector4d& w, int j, int K, int first, double* out) {
   for (int a = 0; a < 4; ++a) {
     const int k = j - 1 + a;
     if (k < 0) {
-      out[0] += 2 * w[a];
-      out[1] -= w[a];
+      out[0 - first] += 2 * w[a];
+      out[1 - first] -= w[a];
     } else if (k >= K) {
-      out[K - 1] += 2 * w[a];
-      out[K - 2] -= w[a];
+      out[K - 1 - first] += 2 * w[a];
+      out[K - 2 - first] -= w[a];
     } else {
-      out[k] += w[a];
+      out[k - first] += w[a];
     }
   }
 }
 
 } // namespace
 
-template <int D> void Spline<D>::weights(double u, Eigen::VectorXd& out) const {
+template <int D> typename Spline<D>::Local Spline<D>::local(double u, bool derivative) const {
   const int K = int(g_.size());
   u = std::clamp(u, 0.0, 1.0);
+  Local out;
   switch (basis_) {
   case Basis::Linear: {
     int j;
     double tau;
     piece(u, K - 1, j, tau);
-    out.setZero(K);
-    out[j] = 1 - tau;
-    out[j + 1] = tau;
-    return;
+    out.first = j, out.count = 2;
+    if (derivative)
+      out.w[0] = -(K - 1), out.w[1] = K - 1;
+    else
+      out.w[0] = 1 - tau, out.w[1] = tau;
+    return out;
   }
   case Basis::CatmullRom: {
     int j;
     double tau;
     piece(u, K - 1, j, tau);
-    out.setZero(K);
-    scatter_cr(cr_weights(tau), j, K, out);
-    return;
+    out.first = std::max(0, j - 1);
+    out.count = std::min(K - 1, j + 2) - out.first + 1;
+    scatter_cr(derivative ? Eigen::Vector4d(cr_dweights(tau) * double(K - 1)) : cr_weights(tau), j,
+               K, out.first, out.w.data());
+    return out;
   }
-  case Basis::BSpline:
-    bspline_basis(knots_, degree_, K, u, out, nullptr);
-    return;
+  case Basis::BSpline: {
+    double N[4];
+    out.first = bspline_local(knots_, degree_, K, u, derivative ? N : out.w.data(),
+                              derivative ? out.w.data() : nullptr);
+    out.count = degree_ + 1;
+    return out;
   }
+  }
+  return out;
+}
+
+template <int D> void Spline<D>::weights(double u, Eigen::VectorXd& out) const {
+  const Local l = local(u, false);
+  out.setZero(int(g_.size()));
+  for (int r = 0; r < l.count; ++r) out[l.first + r] = l.w[r];
 }
 
 template <int D> void Spline<D>::weight_derivatives(double u, Eigen::VectorXd& out) const {
-  const int K = int(g_.size());
-  u = std::clamp(u, 0.0, 1.0);
-  switch (basis_) {
-  case Basis::Linear: {
-    int j;
-    double tau;
-    piece(u, K - 1, j, tau);
-    out.setZero(K);
-    out[j] = -(K - 1);
-    out[j + 1] = K - 1;
-    return;
-  }
-  case Basis::CatmullRom: {
-    int j;
-    double tau;
-    piece(u, K - 1, j, tau);
-    out.setZero(K);
-    scatter_cr(cr_dweights(tau) * double(K - 1), j, K, out);
-    return;
-  }
-  case Basis::BSpline: {
-    Eigen::VectorXd N;
-    bspline_basis(knots_, degree_, K, u, N, &out);
-    return;
-  }
-  }
+  const Local l = local(u, true);
+  out.setZero(int(g_.size()));
+  for (int r = 0; r < l.count; ++r) out[l.first + r] = l.w[r];
+}
+
+template <int D> typename Spline<D>::Vec Spline<D>::combine(const Local& l) const {
+  Vec p = Vec::Zero();
+  for (int r = 0; r < l.count; ++r) p += l.w[r] * g_[l.first + r];
+  return p;
 }
 
 template <int D> typename Spline<D>::Vec Spline<D>::eval(double u) const {
-  Eigen::VectorXd w;
-  weights(u, w);
-  Vec p = Vec::Zero();
-  for (int k = 0; k < int(g_.size()); ++k) p += w[k] * g_[k];
-  return p;
+  return combine(local(u, false));
 }
 
 template <int D> typename Spline<D>::Vec Spline<D>::tangent(double u) const {
-  Eigen::VectorXd w;
-  weight_derivatives(u, w);
-  Vec p = Vec::Zero();
-  for (int k = 0; k < int(g_.size()); ++k) p += w[k] * g_[k];
-  return p;
+  return combine(local(u, true));
 }
 
 namespace {
@@ -208,7 +200,14 @@ template <int D> double Spline<D>::arc(double u0, double u1) const {
   };
   double scale = 0; // a length scale for the absolute tolerance: the control polygon's length
   for (size_t k = 1; k < g_.size(); ++k) scale += (g_[k] - g_[k - 1]).norm();
-  const double tol = 1e-13 * scale;
+  // The speed |p'| is a difference of control points times the piece count, so it carries a
+  // round-off of about eps (K - 1) max|g_k| that no halving removes: the tolerance never goes
+  // below a few times that (without this floor, 8000 collinear control points recursed to depth
+  // 40 on every interval, 2^40 rule evaluations).
+  double reach = 0;
+  for (const auto& g : g_) reach = std::max(reach, g.norm());
+  const double tol =
+      std::max(1e-13 * scale, 16 * std::numeric_limits<double>::epsilon() * double(pieces) * reach);
   auto adapt = [&](auto&& self, double lo, double hi, double whole, int depth) -> double {
     const double mid = 0.5 * (lo + hi), left = rule(lo, mid), right = rule(mid, hi);
     if (depth >= 40 || std::abs(left + right - whole) <= tol * (hi - lo)) return left + right;

@@ -3,6 +3,7 @@
 
 #include "core/simplex.hpp"
 
+#include <array>
 #include <vector>
 
 namespace actspline {
@@ -43,6 +44,15 @@ public:
   Basis basis() const { return basis_; }
 
 private:
+  /// The basis weights (or their derivatives) that can be non-zero at u: N_{first+r}(u) = w[r]
+  /// for r < count (at most 4: each basis has local support).
+  struct Local {
+    int first = 0, count = 0;
+    std::array<double, 4> w{};
+  };
+  Local local(double u, bool derivative) const;
+  Vec combine(const Local& l) const; ///< sum_r w[r] g_{first+r}
+
   std::vector<Vec> g_;
   Basis basis_;
   int degree_ = 1;

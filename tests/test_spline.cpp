@@ -273,3 +273,49 @@ TEST_CASE("length() keeps its documented accuracy where the tangent nearly vanis
     CHECK(std::abs(L - fine) <= 1e-11 * fine);
   }
 }
+
+TEST_CASE("local support: at most 4 non-zero weights, contiguous, and eval is their sum") {
+  // eval() and tangent() touch only the control points whose basis functions are non-zero (the
+  // set-up of a spline of K points is O(K), not O(K^2)); they must agree with the full weights.
+  for (Basis basis : kBases) {
+    CAPTURE(name(basis));
+    const int K = 50;
+    const auto g = wavy<3>(K);
+    const Spline<3> s(g, basis);
+    Eigen::VectorXd N, dN;
+    double worst = 0;
+    for (int i = 0; i <= 1000; ++i) {
+      const double u = i / 1000.0;
+      s.weights(u, N);
+      s.weight_derivatives(u, dN);
+      int first = K, last = -1;
+      for (int k = 0; k < K; ++k)
+        if (N[k] != 0 || dN[k] != 0) first = std::min(first, k), last = std::max(last, k);
+      CHECK(last - first + 1 <= 4);
+      test::Vec<3> p = test::Vec<3>::Zero(), t = test::Vec<3>::Zero();
+      for (int k = 0; k < K; ++k) p += N[k] * g[k], t += dN[k] * g[k];
+      worst = std::max({worst, (p - s.eval(u)).norm(), (t - s.tangent(u)).norm() / K});
+    }
+    CHECK(worst <= 1e-12);
+  }
+}
+
+TEST_CASE("8000 collinear control points: sampled evenly, in bounded time") {
+  // The arc-length quadrature's tolerance has a round-off floor (eps (K - 1) max|g|): below it
+  // the halving cannot meet the tolerance, and it recursed to depth 40 on every interval (2^40
+  // rule evaluations: the run never ended). With the floor every basis samples this line.
+  std::vector<test::Vec<2>> g;
+  const int K = 8000;
+  for (int k = 0; k < K; ++k) g.emplace_back(3.0 * k / (K - 1) + 1.0, 2.0);
+  for (Basis basis : kBases) {
+    CAPTURE(name(basis));
+    const Spline<2> s(g, basis);
+    CHECK(s.length() == doctest::Approx(3.0).epsilon(1e-9));
+    const auto p = s.sample_arclength(40);
+    REQUIRE(p.size() == 41);
+    double worst = 0;
+    for (size_t i = 0; i < p.size(); ++i)
+      worst = std::max(worst, std::abs(p[i][0] - (1.0 + 3.0 * double(i) / 40)));
+    CHECK(worst <= 1e-8);
+  }
+}
