@@ -184,7 +184,7 @@ std::string default_cache_dir() {
   return "";
 }
 
-ArmMesh arm(const ArmShape& shape, const std::string& cache_dir) {
+ArmMesh arm(const ArmShape& shape, const std::string& cache_dir, double cache_after_s) {
   namespace fs = std::filesystem;
   check_shape(shape);
   using Clock = std::chrono::steady_clock;
@@ -206,7 +206,7 @@ ArmMesh arm(const ArmShape& shape, const std::string& cache_dir) {
   } else {
     // The mesher writes the mesh (MSH 2.2 with physical tags) to a temporary name beside the
     // cache, or in the temporary directory; it is then read back, and renamed into the cache
-    // when meshing took more than a second.
+    // when meshing took longer than cache_after_s.
     std::error_code ec;
     std::string dir = cache_dir.empty() ? fs::temp_directory_path(ec).string() : cache_dir;
     if (!cache_dir.empty()) fs::create_directories(cache_dir, ec);
@@ -230,7 +230,7 @@ ArmMesh arm(const ArmShape& shape, const std::string& cache_dir) {
       fs::remove(tmp, ec);
       throw Error("arm: the mesh Gmsh wrote has tets outside the body's regions");
     }
-    if (!cache.empty() && seconds > 1.0) {
+    if (!cache.empty() && seconds > cache_after_s) {
       fs::rename(tmp, cache, ec);
       if (!ec) m.cache_file = cache;
     }

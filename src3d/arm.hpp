@@ -67,11 +67,13 @@ struct ArmMesh {
 inline constexpr const char* kArmRegions[] = {"tissue", "girdle", "humerus", "forearm"};
 
 /// Meshes the body (about 7000 tets at the default sizes). The same shape gives the same mesh,
-/// bit for bit. When `cache_dir` is not empty and meshing takes more than a second, the mesh is
-/// kept there as a Gmsh file named after a hash of the shape and read back the next time.
+/// bit for bit. When `cache_dir` is not empty and meshing takes more than `cache_after_s`
+/// seconds, the mesh is kept there as a Gmsh file named after a hash of the shape and read back
+/// the next time (0: always keep it).
 /// Throws Error on bad sizes, a Gmsh failure, or a degenerate tet (radius ratio below 0.01 or a
 /// dihedral angle below 1 degree), naming the tet and suggesting another size.
-ArmMesh arm(const ArmShape& shape = {}, const std::string& cache_dir = "");
+ArmMesh arm(const ArmShape& shape = {}, const std::string& cache_dir = "",
+            double cache_after_s = 1.0);
 
 /// The default cache directory: $ACTSPLINE_CACHE, else $XDG_CACHE_HOME/actspline, else
 /// ~/.cache/actspline (empty if none can be named).

@@ -100,7 +100,8 @@ TEST_CASE("arm mesh: about 7000 good tets, the same on every run, and Gmsh's fil
   // from its physical tags.
   const fs::path dir = fs::temp_directory_path() / "actspline-test-arm-fresh-cache";
   fs::remove_all(dir);
-  const src3d::ArmMesh cached = src3d::arm(shape, dir.string());
+  // (Kept whatever the meshing took: on a fast machine it may take less than the default 1 s.)
+  const src3d::ArmMesh cached = src3d::arm(shape, dir.string(), 0.0);
   REQUIRE_FALSE(cached.cache_file.empty());
   std::ifstream in(cached.cache_file);
   std::string head;
