@@ -7,6 +7,7 @@
 //   actspline params            every scene parameter with default, unit and range (Markdown)
 #include "app/figure.hpp"
 #include "app/output_dir.hpp"
+#include "app/resources.hpp"
 #include "app/run.hpp"
 #include "app/scene_io.hpp"
 #include "app/scene_schema.hpp"
@@ -26,7 +27,7 @@
 namespace {
 
 constexpr const char* kUsage =
-    "usage: actspline run SCENE.json [--out DIR] [--steps N] [--threads N]\n"
+    "usage: actspline run SCENE.json [--out DIR] [--steps N] [--threads N] [--max-memory SIZE]\n"
     "                     [--set /json/pointer=value ...]\n"
     "       actspline figure SCENE.json [--stage a|b|c|d|all] [--time T] [--format png|svg|pdf]\n"
     "                        [--size WxH] [--view AZ,EL[,persp|ortho]]\n"
@@ -39,7 +40,9 @@ constexpr const char* kUsage =
     "run     runs a scene and writes DIR/report.json and DIR/state.json (DIR defaults to\n"
     "        out/<scene name>); --set overrides one scene value before validation, e.g.\n"
     "        --set /splines/0/activation/alpha=0.8; --steps replaces duration / dt; --threads\n"
-    "        sets /integrator/threads (element loops; results do not depend on it). It also\n"
+    "        sets /integrator/threads (element loops; results do not depend on it);\n"
+    "        --max-memory (default half the machine's memory; run and figure) refuses a\n"
+    "        scene whose estimated memory is larger, before building it. It also\n"
     "        draws what the scene's outputs ask for: figures at chosen times (DIR/figures/),\n"
     "        frames every k steps (DIR/frames/, DIR/flipbook.html, a video with ffmpeg),\n"
     "        a time-lapse (DIR/timelapse.png), Figure 1 (DIR/figure1.png), charts of the time\n"
@@ -78,6 +81,7 @@ template <class... T> std::string cat(const T&... parts) {
 struct SceneArgs {
   std::string scene_file, out_dir;
   std::vector<std::string> sets;
+  std::uint64_t max_memory = actspline::app::default_memory_limit();
 };
 
 /// Calls take(arg, value) for each argument after the command; value(what) consumes the next
@@ -108,6 +112,8 @@ SceneArgs parse_scene_args(int argc, char** argv, const char* command, Extra&& e
       args.out_dir = value("a directory");
     else if (a == "--set")
       args.sets.push_back(value("/json/pointer=value"));
+    else if (a == "--max-memory")
+      args.max_memory = actspline::app::parse_memory_size(value("a size such as 8G"));
     else if (a == "--threads") // the scene's integrator/threads, validated with the scene
       args.sets.push_back("/integrator/threads=" + value("a thread count"));
     else if (!a.empty() && a[0] == '-')
@@ -124,12 +130,14 @@ SceneArgs parse_scene_args(int argc, char** argv, const char* command, Extra&& e
   return args;
 }
 
-/// The scene file with its --set overrides, validated and with every default filled in.
+/// The scene file with its --set overrides, validated and with every default filled in, and
+/// refused before anything is built when its estimated memory exceeds --max-memory.
 actspline::app::json load_scene(const SceneArgs& args, int& dim) {
   using namespace actspline::app;
   json j = read_json(args.scene_file);
   apply_overrides(j, args.sets, args.scene_file);
   dim = resolve(j, args.scene_file);
+  check_resources(estimate_resources(j, dim, args.scene_file), args.max_memory, args.scene_file);
   return j;
 }
 

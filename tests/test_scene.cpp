@@ -1,5 +1,6 @@
 // Scenes and the command line: bad input is rejected before anything runs, with the file, the
 // JSON pointer of the field and what is allowed, in one line; good input runs repeatably.
+#include "app/resources.hpp"
 #include "app/run.hpp"
 #include "app/scene_io.hpp"
 
@@ -362,4 +363,99 @@ TEST_CASE("every lesson scene is valid") {
     ++scenes;
   }
   CHECK(scenes >= 2);
+}
+
+TEST_CASE("the resource estimate counts what the generators build, before they build it") {
+  // Every generated mesh type: the estimate's vertex and element counts are the mesh's own
+  // (app/resources.cpp from the generators' documented formulas), and the spline points are the
+  // splines' segments + 1.
+  const std::vector<std::pair<int, json>> meshes = {
+      {2, {{"type", "rectangle"}, {"nx", 7}, {"ny", 3}}},
+      {2, {{"type", "capsule"}, {"nx", 6}, {"ny", 4}}},
+      {2, {{"type", "capsule"}, {"nx", 5}, {"ny", 5}}},
+      {2, {{"type", "snake"}, {"n_along", 9}, {"n_across", 2}}},
+      {3, {{"type", "box"}, {"nx", 4}, {"ny", 2}, {"nz", 3}}},
+      {3, {{"type", "cylinder"}, {"n_along", 5}, {"n_radial", 3}}},
+      {2,
+       {{"type", "inline"},
+        {"vertices", {{0, 0}, {1, 0}, {1, 1}, {0, 1}}},
+        {"elements", {{0, 1, 2}, {0, 2, 3}}}}}};
+  for (const auto& [dim, mesh] : meshes) {
+    CAPTURE(mesh.dump());
+    json j = bar();
+    j["dimension"] = dim;
+    j["mesh"] = mesh;
+    j["splines"] = dim == 3 ? json::parse(R"([{"control_points": [[0.2, 0, 0], [0.8, 0, 0]],
+                                                "segments": 7}])")
+                            : json::parse(R"([{"control_points": [[0.2, 0.01], [0.8, 0.01]],
+                                                "segments": 7}])");
+    const int d = resolve(j, "scene.json");
+    const ResourceEstimate e = estimate_resources(j, d, "scene.json");
+    CHECK(e.exact_counts);
+    CHECK(e.spline_points == 8);
+    if (d == 2) {
+      const auto s = build_scene<2>(j, "scene.json");
+      CHECK(e.vertices == s.mesh->n_vertices());
+      CHECK(e.elements == s.mesh->n_elements());
+    } else {
+      const auto s = build_scene<3>(j, "scene.json");
+      CHECK(e.vertices == s.mesh->n_vertices());
+      CHECK(e.elements == s.mesh->n_elements());
+    }
+  }
+}
+
+TEST_CASE("a scene too large for --max-memory is refused with its pointer before it is built") {
+  // The reproducer: rectangle 100000 x 1000 ran 14 s to 3.9 GB and ended in std::bad_alloc,
+  // which named no field. Now the estimate refuses it at once (--max-memory 12G: the message
+  // does not depend on the machine's memory).
+  json j = bar();
+  j["mesh"]["nx"] = 100000, j["mesh"]["ny"] = 1000;
+  const std::string f = write("huge.json", j.dump());
+  const Result r =
+      run_cli("run " + f + " --max-memory 12G --out " + (temp_dir() / "huge").string());
+  CHECK(r.status == 2);
+  CHECK(r.err == "actspline: " + f +
+                     ": /mesh: the scene would have 2e+08 elements, 1e+08 vertices and 11 spline "
+                     "points and need about 410 GiB of memory, more than --max-memory 12 GiB; "
+                     "lower /mesh/nx or /mesh/ny or raise --max-memory\n");
+  CHECK_FALSE(fs::exists(temp_dir() / "huge")); // refused before the output directory is made
+
+  // Splines can be the large part: 300 splines of 100000 segments.
+  json s = bar();
+  s["splines"][0]["segments"] = 100000;
+  s["splines"] = json::array({s["splines"][0], s["splines"][0], s["splines"][0]});
+  const int d = resolve(s, "s.json");
+  const ResourceEstimate e = estimate_resources(s, d, "s.json");
+  CHECK(e.spline_points == 3 * 100001);
+  CHECK(e.pointer == "/splines");
+  CHECK_THROWS_WITH(check_resources(e, std::uint64_t(100) << 20, "s.json"),
+                    "s.json: /splines: the scene would have 40 elements, 33 vertices and 3e+05 "
+                    "spline points and need about 300 MiB of memory, more than --max-memory 100 "
+                    "MiB; lower the splines' segments or raise --max-memory");
+  // The lesson scenes fit in 64 MiB by the estimate (the smallest limit they would need).
+  for (const char* lesson : {"01-contracting-bar/bar.json", "02-bending-snake/snake_bend.json"}) {
+    const std::string path = std::string(ACTSPLINE_SOURCE_DIR) + "/lessons/" + lesson;
+    json l = read_json(path);
+    const int dl = resolve(l, path);
+    CHECK_NOTHROW(check_resources(estimate_resources(l, dl, path), std::uint64_t(64) << 20, path));
+  }
+}
+
+TEST_CASE("--max-memory reads sizes in bytes, K, M, G or T and refuses anything else") {
+  CHECK(parse_memory_size("1024") == 1024);
+  CHECK(parse_memory_size("512M") == std::uint64_t(512) << 20);
+  CHECK(parse_memory_size("8G") == std::uint64_t(8) << 30);
+  CHECK(parse_memory_size("8gib") == std::uint64_t(8) << 30);
+  CHECK(parse_memory_size("2T") == std::uint64_t(2) << 40);
+  for (const char* bad :
+       {"", "0", "-1", "1e9", "8X", " 8G", "8G ", "99999999999999999999", "9000000T"})
+    CHECK_THROWS_WITH(parse_memory_size(bad),
+                      (std::string("--max-memory must be a size in bytes with an optional K, M, G "
+                                   "or T suffix (powers of 1024), e.g. 512M or 8G (got '") +
+                       bad + "')")
+                          .c_str());
+  const Result r = run_cli("run x.json --max-memory 8Q");
+  CHECK(r.status == 2);
+  CHECK(r.err.rfind("actspline: --max-memory must be a size in bytes", 0) == 0);
 }
