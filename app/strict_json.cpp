@@ -250,12 +250,21 @@ std::string brief(const json& v, std::size_t max) {
         self(self, x[k]);
       }
       out += ']';
+    } else if (x.is_string() && x.get_ref<const std::string&>().size() > max) {
+      // Only the start of a long string (its escapes take at most 6 bytes per byte).
+      const json head = x.get_ref<const std::string&>().substr(0, max + 1);
+      out += head.dump(-1, ' ', false, json::error_handler_t::replace);
     } else {
       out += x.dump(-1, ' ', false, json::error_handler_t::replace);
     }
   };
   put(put, v);
-  if (out.size() > max) out = out.substr(0, max - 3) + "...";
+  if (out.size() > max) {
+    // Cut at a character boundary: never inside a UTF-8 sequence (continuation bytes 10xxxxxx).
+    std::size_t cut = max - 3;
+    while (cut > 0 && (static_cast<unsigned char>(out[cut]) & 0xC0) == 0x80) --cut;
+    out = out.substr(0, cut) + "...";
+  }
   return out;
 }
 

@@ -106,6 +106,17 @@ TEST_CASE("values in messages are cut to about 60 characters without printing th
   CHECK(b.substr(57) == "...");
   CHECK(brief(json::parse(R"({"a": [1, 2]})")) == R"({"a":[1,2]})");
   CHECK(got(json("x")) == " (got \"x\")");
+  // A long string of 2-byte characters (é): the cut never splits one, so the message stays
+  // valid UTF-8; and only the string's start is printed.
+  std::string accents;
+  for (int i = 0; i < 100000; ++i) accents += "\xc3\xa9";
+  for (std::size_t max : {20, 21, 60, 61}) {
+    const std::string a = brief(json(accents), max);
+    CAPTURE(max);
+    CHECK(a.size() <= max);
+    CHECK(a.substr(a.size() - 3) == "...");
+    CHECK_NOTHROW((void)json(a).dump()); // throws on invalid UTF-8
+  }
 }
 
 TEST_CASE("keys in pointers are escaped: a message stays one line") {
