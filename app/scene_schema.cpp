@@ -354,8 +354,8 @@ Schema make_rigid_body() {
               positive("density", 100.0, "kg/m^2", "areal density of a prop"),
               of(Kind::Vector, "velocity", nullptr, "m/s", "initial velocity of a prop"),
               num("ground_friction", 0.0, "", 0, 100, "Coulomb mu of a prop on the ground"),
-              num("linear_damping", 0.0, "1/s", 0, inf, "Box2D linear damping"),
-              num("angular_damping", 0.0, "1/s", 0, inf, "Box2D angular damping"),
+              num("linear_damping", 0.0, "1/s", 0, 1e6, "Box2D linear damping"),
+              num("angular_damping", 0.0, "1/s", 0, 1e6, "Box2D angular damping"),
               num("friction", 0.3, "", 0, 100, "Box2D friction between rigid bodies"),
               num("restitution", 0.0, "", 0, 1, "Box2D restitution between rigid bodies")};
   return s;

@@ -155,15 +155,16 @@ void validate_body(int i, const RigidBodySpec& b, double units) {
                  " kg/m^2)");
   if (b.dynamic && !(b.velocity.norm() <= 1e3 && std::abs(b.angular_velocity) <= 1e4))
     bad_body(i, b, "velocity must be at most 1000 m/s and angular_velocity 10^4 rad/s");
-  if (!(b.ground_friction >= 0 && std::isfinite(b.ground_friction)))
-    bad_body(i, b, "ground_friction must be >= 0 (got " + str(b.ground_friction) + ")");
+  if (!(b.ground_friction >= 0 && b.ground_friction <= 100))
+    bad_body(i, b, "ground_friction must be >= 0 and <= 100 (got " + str(b.ground_friction) + ")");
   if (!b.dynamic && b.ground_friction > 0)
     bad_body(i, b, "ground_friction applies to dynamic bodies only");
-  if (!(b.linear_damping >= 0) || !(b.angular_damping >= 0) || !std::isfinite(b.linear_damping) ||
-      !std::isfinite(b.angular_damping))
-    bad_body(i, b, "linear_damping and angular_damping must be >= 0");
-  if (!(b.friction >= 0) || !std::isfinite(b.friction))
-    bad_body(i, b, "friction must be >= 0 (got " + str(b.friction) + ")");
+  // Box2D keeps these in floats and asserts that they are finite: bounded well inside that.
+  if (!(b.linear_damping >= 0 && b.linear_damping <= 1e6) ||
+      !(b.angular_damping >= 0 && b.angular_damping <= 1e6))
+    bad_body(i, b, "linear_damping and angular_damping must be >= 0 and <= 1e6 1/s");
+  if (!(b.friction >= 0 && b.friction <= 100))
+    bad_body(i, b, "friction must be >= 0 and <= 100 (got " + str(b.friction) + ")");
   if (!(b.restitution >= 0 && b.restitution <= 1))
     bad_body(i, b, "restitution must be in [0, 1] (got " + str(b.restitution) + ")");
 }
@@ -287,7 +288,10 @@ RigidWorld::RigidWorld(const Mesh<2>& mesh, RigidWorldSpec spec) : spec_(std::mo
     b2BodyDef bd;
     bd.type = b.dynamic ? b2_dynamicBody : b2_staticBody;
     bd.position = impl_->to_b2(b.position);
-    bd.angle = float(b.angle);
+    // Wrapped to [-pi, pi] (exactly the angle when it is already there): a finite angle such as
+    // 1e300 rad would be an infinite float, which b2Body asserts against (found by
+    // tests/fuzz/fuzz_rigid_world).
+    bd.angle = float(std::remainder(b.angle, 2 * M_PI));
     bd.linearDamping = float(b.linear_damping);
     bd.angularDamping = float(b.angular_damping);
     bd.allowSleep = spec_.allow_sleep;

@@ -656,3 +656,23 @@ TEST_CASE("the fuzzer's reproducer: an arena wall 1e9 m thick is refused before 
           "float coordinates allow at most 1000 m (10000 units at box2d_units_per_metre 10)");
   }
 }
+
+TEST_CASE("the fuzz target's reproducers: a finite angle of 1e300 rad, dampings past a float") {
+  // tests/fuzz/fuzz_rigid_world found b2Body's assertion b2IsValid(bd->angle): 1e300 rad is a
+  // finite double but an infinite float. The angle is wrapped to [-pi, pi] (unchanged where it
+  // is already there) and the world steps; dampings that no float holds are refused.
+  const auto mesh = rect_mesh(0.4, 0.08, 8, 2);
+  RigidWorldSpec ws;
+  RigidBodySpec b = box("spun", Vec2(0, 1), Vec2(0.1, 0.1), true, 1e300);
+  ws.bodies.push_back(b);
+  ws.bodies.push_back(box("turned", Vec2(1, 1), Vec2(0.1, 0.1), false, 0.3));
+  const RigidWorld w(*mesh, ws);
+  CHECK(std::abs(w.body(0).angle) <= M_PI);
+  CHECK(w.body(1).angle == doctest::Approx(0.3).epsilon(kFloatEps));
+  b.angle = 0, b.linear_damping = 1e300;
+  ws.bodies = {b};
+  CHECK_THROWS_WITH_AS(RigidWorld(*mesh, ws),
+                       "rigid body 0 (\"spun\", box): linear_damping and angular_damping must be "
+                       ">= 0 and <= 1e6 1/s",
+                       actspline::Error);
+}
