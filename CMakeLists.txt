@@ -21,6 +21,19 @@ if(ACTSPLINE_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+# Fuzzing (tests/fuzz): every library built with clang's libFuzzer instrumentation and ASan +
+# UBSan, and one executable per fuzz target; configure with CXX=clang++ (.ci/setup --fuzz).
+option(ACTSPLINE_FUZZ "Build the libFuzzer targets of tests/fuzz (clang)" OFF)
+if(ACTSPLINE_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "ACTSPLINE_FUZZ needs clang (libFuzzer): configure with "
+                        "-DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  add_compile_options(-O1 -g -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
+                      -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(doctest REQUIRED)
@@ -86,4 +99,7 @@ target_compile_definitions(actspline PRIVATE ACTSPLINE_SOURCE_DIR="${CMAKE_SOURC
 include(CTest)
 if(BUILD_TESTING)
   add_subdirectory(tests)
+endif()
+if(ACTSPLINE_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()
