@@ -172,6 +172,7 @@ int run_command(int argc, char** argv) {
   std::printf("%s: %ld steps of %g s in %.3f s; wrote %s/report.json\n", file.c_str(),
               report["steps"].get<long>(), report["dt"].get<double>(),
               report["wall_time_s"].get<double>(), opt.out_dir.c_str());
+  std::fputs(summary(report).c_str(), stdout);
   return 0;
 }
 

@@ -11,6 +11,8 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iomanip>
+#include <sstream>
 #include <unistd.h>
 
 namespace actspline::app {
@@ -326,6 +328,38 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
   write_atomically(opt.out_dir + "/report.json", report.dump(2) + "\n");
   if (!failure.empty()) throw NumericalError(failure);
   return report;
+}
+
+std::string summary(const json& r) {
+  std::ostringstream os;
+  os << std::setprecision(3);
+  const json& m = r["metrics"];
+  for (const auto& s : m["splines"])
+    os << "  spline " << s["name"].get<std::string>() << ": strain " << s["strain"].get<double>()
+       << " (middle half " << s["middle_half_strain"].get<double>() << "), alpha mean "
+       << s["alpha_mean"].get<double>() << "\n";
+  double p2 = 0;
+  for (const auto& c : m["linear_momentum"]) p2 += c.get<double>() * c.get<double>();
+  double l2 = 0;
+  if (m["angular_momentum"].is_array())
+    for (const auto& c : m["angular_momentum"]) l2 += c.get<double>() * c.get<double>();
+  else
+    l2 = m["angular_momentum"].get<double>() * m["angular_momentum"].get<double>();
+  os << "  body: kinetic energy " << m["kinetic_energy"].get<double>() << " J, |momentum| "
+     << std::sqrt(p2) << " kg m/s, |angular momentum| " << std::sqrt(l2)
+     << " kg m^2/s, max displacement " << m["max_displacement"].get<double>() << " m, "
+     << m["inverted_elements"].get<int>() << " inverted element(s)\n";
+  long fallbacks = 0;
+  for (const auto& s : r["splines"]) fallbacks += s["fallbacks"].get<long>();
+  const json& v = r["solver"];
+  os << "  transfer: " << fallbacks << " fallback(s); solver: " << v.value("factorizations", 0)
+     << " factorisation(s), " << v.value("solves", 0) << " solve(s), "
+     << v.value("newton_iterations", 0) << " Newton iteration(s), " << v.value("cg_iterations", 0)
+     << " CG iteration(s), " << v.value("cg_failures", 0) << " CG failure(s)\n";
+  const size_t w = r.contains("warnings") ? r["warnings"].size() : 0;
+  os << "  " << (w == 0 ? std::string("no warnings") : std::to_string(w) + " warning(s), above")
+     << "\n";
+  return os.str();
 }
 
 template json run<2>(const LoadedScene<2>&, const std::string&, const RunOptions&);

@@ -24,6 +24,12 @@ struct RunOptions {
 template <int D>
 json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions& options);
 
+/// What a run prints after its one-line result: a few indented lines from its report, per
+/// spline its strain, middle-half strain and mean alpha; the body's kinetic energy, momenta,
+/// largest displacement and inverted elements; transfer fallbacks; the solver's counts; and how
+/// many warnings there are (each was printed on its own line already).
+std::string summary(const json& report);
+
 /// Writes text to path via a temporary file and a rename: readers never see half a file.
 void write_atomically(const std::string& path, const std::string& text);
 

@@ -56,14 +56,26 @@ void apply_overrides(json& scene, const std::vector<std::string>& sets, const st
     }
     // An array index past the end would make nlohmann fill the gap with nulls, and validation
     // would then blame an entry the user never named: say which index and how many there are.
+    // Where the pointer leaves the scene, nlohmann creates what is missing, and a number makes
+    // an array of that many entries (/a/44444444444 tried to allocate 330 GB: found by
+    // tests/fuzz/fuzz_scene): an index must name an entry of an array that exists.
     const json* node = &scene;
     std::string at;
-    for (std::size_t pos = 1; node && pos <= ptr.size();) {
+    for (std::size_t pos = 1; pos <= ptr.size();) {
       const std::size_t next = std::min(ptr.find('/', pos), ptr.size());
       const std::string token = ptr.substr(pos, next - pos);
       // An index: digits only; more than 15 of them is past the end of any array.
       const bool index =
           !token.empty() && token.find_first_not_of("0123456789") == std::string::npos;
+      if (!node && index)
+        throw SceneError(file, at + "/" + token,
+                         "--set: " + at + " does not exist, so index " + brief(json(token), 20) +
+                             " names nothing; an index must name an entry of an existing array");
+      if (!node) { // below a missing key: nlohmann creates objects, which is fine
+        at += "/" + token;
+        pos = next + 1;
+        continue;
+      }
       const std::size_t k = index && token.size() <= 15 ? std::stoul(token) : SIZE_MAX;
       if (node->is_array() && index && k >= node->size())
         throw SceneError(file, at + "/" + token,

@@ -213,6 +213,18 @@ TEST_CASE("--set overrides a value before validation") {
   CHECK(m["splines"].size() == 1); // nothing was changed
   apply_overrides(m, {"/splines/0/kappa=400"}, "scene.json");
   CHECK(m["splines"][0]["kappa"] == 400);
+  // The fuzz target's reproducer: below a key that does not exist, nlohmann would create an
+  // array of 44444444445 entries for the index (ASan: out of memory trying 330 GB). Refused.
+  CHECK_THROWS_WITH(apply_overrides(m, {"/splinradies/44444444444/integrator/dt=1"}, "s.json"),
+                    "s.json: /splinradies/44444444444: --set: /splinradies does not exist, so "
+                    "index \"44444444444\" names nothing; an index must name an entry of an "
+                    "existing array");
+  CHECK_THROWS_WITH(apply_overrides(m, {"/outputs/new/x/7=1"}, "s.json"),
+                    "s.json: /outputs/new/x/7: --set: /outputs/new/x does not exist, so index "
+                    "\"7\" names nothing; an index must name an entry of an existing array");
+  // Missing objects are still created (and then validated like any key).
+  apply_overrides(m, {"/splines/0/transfer/radius=0.05"}, "scene.json");
+  CHECK(m["splines"][0]["transfer"]["radius"] == 0.05);
 }
 
 TEST_CASE("the command line: one-line errors, exit codes, nothing half-written") {
@@ -344,12 +356,30 @@ TEST_CASE("a doubtful answer is a warning on the console and in the report") {
   CHECK(rep["warnings"] == json::array({w0, w1}));
   CHECK(r.err.find("actspline: warning: " + f + ": " + w0 + "\n") != std::string::npos);
   CHECK(r.err.find("actspline: warning: " + f + ": " + w1 + "\n") != std::string::npos);
+  // The console summary after the result line counts them and the fallbacks.
+  CHECK(r.out.find("  transfer: " + std::to_string(fallbacks) + " fallback(s); ") !=
+        std::string::npos);
+  CHECK(r.out.find("\n  2 warning(s), above\n") != std::string::npos);
   // A clean run has none.
   const Result c = run_cli("run " + write("clean.json", bar().dump()) + " --out " +
                            (temp_dir() / "clean").string());
   CHECK(c.status == 0);
-  CHECK(json::parse(slurp(temp_dir() / "clean" / "report.json"))["warnings"] == json::array());
+  const json clean = json::parse(slurp(temp_dir() / "clean" / "report.json"));
+  CHECK(clean["warnings"] == json::array());
   CHECK(c.err.find("warning") == std::string::npos);
+  // Its summary says what the report says: the spline's strain (3 significant digits), the
+  // inverted elements, no warnings.
+  std::istringstream lines(c.out);
+  std::string line;
+  std::getline(lines, line); // "...: N steps of dt s in T s; wrote DIR/report.json"
+  std::getline(lines, line);
+  const std::string strain_at = ": strain ";
+  REQUIRE(line.find(strain_at) != std::string::npos);
+  const double strain = std::stod(line.substr(line.find(strain_at) + strain_at.size()));
+  const double want = clean["metrics"]["splines"][0]["strain"];
+  CHECK(strain == doctest::Approx(want).epsilon(5e-3));
+  CHECK(c.out.find(", 0 inverted element(s)\n") != std::string::npos);
+  CHECK(c.out.find("\n  no warnings\n") != std::string::npos);
 }
 
 TEST_CASE("every lesson scene is valid") {
