@@ -60,32 +60,43 @@ void apply_overrides(json& scene, const std::vector<std::string>& sets, const st
     // an array of that many entries (/a/44444444444 tried to allocate 330 GB: found by
     // tests/fuzz/fuzz_scene): an index must name an entry of an array that exists.
     const json* node = &scene;
-    std::string at;
+    std::string at; // the pointer so far, escaped for messages (one line whatever the tokens)
     for (std::size_t pos = 1; pos <= ptr.size();) {
       const std::size_t next = std::min(ptr.find('/', pos), ptr.size());
-      const std::string token = ptr.substr(pos, next - pos);
+      std::string token = ptr.substr(pos, next - pos); // RFC 6901: ~1 is '/', ~0 is '~'
+      for (std::size_t t = token.find('~'); t != std::string::npos; t = token.find('~', t + 1))
+        if (t + 1 < token.size() && (token[t + 1] == '0' || token[t + 1] == '1'))
+          token.replace(t, 2, token[t + 1] == '1' ? "/" : "~");
+      const std::string here = at + "/" + pointer_token(token);
       // An index: digits only; more than 15 of them is past the end of any array.
       const bool index =
           !token.empty() && token.find_first_not_of("0123456789") == std::string::npos;
-      if (!node && index)
-        throw SceneError(file, at + "/" + token,
-                         "--set: " + at + " does not exist, so index " + brief(json(token), 20) +
+      const bool missing = !node || node->is_null(); // nlohmann creates what is missing
+      if (missing && index)
+        throw SceneError(file, here,
+                         "--set: " + (at.empty() ? std::string("/") : at) +
+                             " does not exist, so index " + brief(json(token), 20) +
                              " names nothing; an index must name an entry of an existing array");
-      if (!node) { // below a missing key: nlohmann creates objects, which is fine
-        at += "/" + token;
-        pos = next + 1;
-        continue;
-      }
+      if (!missing && !node->is_object() && !node->is_array())
+        throw SceneError(file, here,
+                         "--set: " + at + " is a " + node->type_name() +
+                             ", not an object or array, so it has no " + brief(json(token), 20));
+      if (!missing && node->is_array() && !index && token != "-")
+        throw SceneError(file, here,
+                         "--set: " + at + " is an array of " + std::to_string(node->size()) +
+                             (node->size() == 1 ? " entry" : " entries") +
+                             ": give an index, or - to append");
       const std::size_t k = index && token.size() <= 15 ? std::stoul(token) : SIZE_MAX;
-      if (node->is_array() && index && k >= node->size())
-        throw SceneError(file, at + "/" + token,
+      if (!missing && node->is_array() && index && k >= node->size())
+        throw SceneError(file, here,
                          "--set: index " + token + " is past the end of " + at + " (it has " +
                              std::to_string(node->size()) +
                              (node->size() == 1 ? " entry)" : " entries)"));
-      at += "/" + token;
-      node = node->is_object() && node->contains(token) ? &(*node)[token]
-             : node->is_array() && index                ? &(*node)[k]
-                                                        : nullptr;
+      node = missing                                      ? nullptr
+             : node->is_object() && node->contains(token) ? &(*node)[token]
+             : node->is_array() && index                  ? &(*node)[k]
+                                                          : nullptr;
+      at = here;
       pos = next + 1;
     }
     try {

@@ -107,6 +107,13 @@ TEST_CASE("an unknown key is an error naming its pointer and the allowed keys") 
   k["splines"][0]["activation"]["amplitude"] = 0.3; // a wave key on a constant activation
   CHECK(error_of(k) ==
         "scene.json: /splines/0/activation/amplitude: unknown key; allowed here: alpha");
+  // A misspelling gets the nearest allowed key.
+  json typo = bar();
+  typo["material"]["poison"] = 0.3;
+  CHECK(error_of(typo) ==
+        "scene.json: /material/poison: unknown key; did you mean poisson? allowed "
+        "here: youngs, poisson, density, model, plane, thickness, rayleigh_mass, "
+        "rayleigh_stiffness");
 }
 
 TEST_CASE("an out-of-range value names the range and the value") {
@@ -222,6 +229,23 @@ TEST_CASE("--set overrides a value before validation") {
   CHECK_THROWS_WITH(apply_overrides(m, {"/outputs/new/x/7=1"}, "s.json"),
                     "s.json: /outputs/new/x/7: --set: /outputs/new/x does not exist, so index "
                     "\"7\" names nothing; an index must name an entry of an existing array");
+  // A key that holds null is missing too (the reviewer's way around the first guard), and a
+  // pointer through a number or into an array by name says what is there, on one line.
+  json nul = bar();
+  nul["extra"] = nullptr;
+  CHECK_THROWS_WITH(apply_overrides(nul, {"/extra/44444444444=1"}, "s.json"),
+                    "s.json: /extra/44444444444: --set: /extra does not exist, so index "
+                    "\"44444444444\" names nothing; an index must name an entry of an existing "
+                    "array");
+  CHECK_THROWS_WITH(apply_overrides(m, {"/duration/x=1"}, "s.json"),
+                    "s.json: /duration/x: --set: /duration is a number, not an object or array, "
+                    "so it has no \"x\"");
+  CHECK_THROWS_WITH(apply_overrides(m, {"/splines/kappa=1"}, "s.json"),
+                    "s.json: /splines/kappa: --set: /splines is an array of 1 entry: give an "
+                    "index, or - to append");
+  CHECK_THROWS_WITH(apply_overrides(m, {"/a\nb/0=1"}, "s.json"),
+                    "s.json: /a\\nb/0: --set: /a\\nb does not exist, so index \"0\" names "
+                    "nothing; an index must name an entry of an existing array");
   // Missing objects are still created (and then validated like any key).
   apply_overrides(m, {"/splines/0/transfer/radius=0.05"}, "scene.json");
   CHECK(m["splines"][0]["transfer"]["radius"] == 0.05);
@@ -360,6 +384,10 @@ TEST_CASE("a doubtful answer is a warning on the console and in the report") {
   CHECK(r.out.find("  transfer: " + std::to_string(fallbacks) + " fallback(s); ") !=
         std::string::npos);
   CHECK(r.out.find("\n  2 warning(s), above\n") != std::string::npos);
+  // --strict: the same run, its warnings an exit status.
+  const Result strict = run_cli("run " + f + " --strict --out " + out.string());
+  CHECK(strict.status == 4);
+  CHECK(strict.err.find("actspline: --strict: 2 warning(s); exit status 4\n") != std::string::npos);
   // A clean run has none.
   const Result c = run_cli("run " + write("clean.json", bar().dump()) + " --out " +
                            (temp_dir() / "clean").string());
