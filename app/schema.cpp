@@ -1,10 +1,33 @@
 #include "app/schema.hpp"
 #include "app/strict_json.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
 namespace actspline::app {
+
+namespace {
+
+// Levenshtein distance (insertions, deletions, substitutions), for "did you mean" hints; keys
+// longer than 64 characters are not compared.
+std::size_t edit_distance(const std::string& a, const std::string& b) {
+  if (a.size() > 64 || b.size() > 64) return SIZE_MAX;
+  std::vector<std::size_t> row(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    std::size_t diag = row[0];
+    row[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      const std::size_t up = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diag + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      diag = up;
+    }
+  }
+  return row[b.size()];
+}
+
+} // namespace
 
 namespace {
 
@@ -177,7 +200,15 @@ void validate(json& j, const Schema& schema, const std::string& file, const std:
     if (!known) {
       std::string keys;
       for (auto* f : fields) keys += (keys.empty() ? "" : ", ") + f->key;
-      throw SceneError(file, ptr + "/" + pointer_token(key), "unknown key; allowed here: " + keys);
+      // A misspelling (at most 2 edits, or a third of the key's length) gets the nearest key.
+      std::string nearest;
+      std::size_t best = std::max<std::size_t>(2, key.size() / 3) + 1;
+      for (auto* f : fields)
+        if (const std::size_t d = edit_distance(key, f->key); d < best && d < key.size())
+          best = d, nearest = f->key;
+      throw SceneError(file, ptr + "/" + pointer_token(key),
+                       "unknown key;" + (nearest.empty() ? "" : " did you mean " + nearest + "?") +
+                           " allowed here: " + keys);
     }
   }
   for (auto* f : fields) {

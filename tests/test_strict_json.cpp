@@ -142,7 +142,8 @@ TEST_CASE("an empty key or one with a newline is an unknown key, printed on one 
   } catch (const std::exception& x) {
     e = x.what();
   }
-  CHECK(e.rfind("s.json: /material/you\\nngs: unknown key; allowed here: ", 0) == 0);
+  CHECK(e.rfind("s.json: /material/you\\nngs: unknown key; did you mean youngs? allowed here: ",
+                0) == 0);
   CHECK(e.find('\n') == std::string::npos);
 }
 
