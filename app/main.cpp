@@ -28,12 +28,12 @@ namespace {
 
 constexpr const char* kUsage =
     "usage: actspline run SCENE.json [--out DIR] [--steps N] [--threads N] [--max-memory SIZE]\n"
-    "                     [--set /json/pointer=value ...]\n"
+    "                     [--strict] [--set /json/pointer=value ...]\n"
     "       actspline figure SCENE.json [--stage a|b|c|d|all] [--time T] [--format png|svg|pdf]\n"
     "                        [--size WxH] [--view AZ,EL[,persp|ortho]]\n"
     "                        [--look auto|surface|see-through|section]\n"
-    "                        [--section X,Y,Z,NX,NY,NZ] [--out DIR] [--set /json/pointer=value "
-    "...]\n"
+    "                        [--section X,Y,Z,NX,NY,NZ] [--out DIR] [--max-memory SIZE]\n"
+    "                        [--set /json/pointer=value ...]\n"
     "       actspline bench [--quick] [--only SUITE[,SUITE]] [--list] [--out DIR]\n"
     "       actspline params\n"
     "\n"
@@ -42,11 +42,13 @@ constexpr const char* kUsage =
     "        --set /splines/0/activation/alpha=0.8; --steps replaces duration / dt; --threads\n"
     "        sets /integrator/threads (element loops; results do not depend on it);\n"
     "        --max-memory (default half the machine's memory; run and figure) refuses a\n"
-    "        scene whose estimated memory is larger, before building it. It also\n"
-    "        draws what the scene's outputs ask for: figures at chosen times (DIR/figures/),\n"
-    "        frames every k steps (DIR/frames/, DIR/flipbook.html, a video with ffmpeg),\n"
-    "        a time-lapse (DIR/timelapse.png), Figure 1 (DIR/figure1.png), charts of the time\n"
-    "        series (DIR/charts/) and files for ParaView (DIR/vtk/, DIR/body.pvd).\n"
+    "        scene whose estimated memory is larger, before building it; --strict makes\n"
+    "        a run with warnings (inverted elements, fallbacks, ...) exit with status 4.\n"
+    "        It also draws what the scene's outputs ask for: figures at chosen times\n"
+    "        (DIR/figures/), frames every k steps (DIR/frames/, DIR/flipbook.html, a video\n"
+    "        with ffmpeg), a time-lapse (DIR/timelapse.png), Figure 1 (DIR/figure1.png),\n"
+    "        charts of the time series (DIR/charts/) and files for ParaView (DIR/vtk/,\n"
+    "        DIR/body.pvd).\n"
     "figure  runs a scene up to time T (default: its duration) and draws the stages of\n"
     "        Figure 2: a binding, b spline forces, c transfer, d update, all (four panels,\n"
     "        the default); PNG by default, --size 1600x0 sets the width (0: height from\n"
@@ -61,7 +63,7 @@ constexpr const char* kUsage =
     "params  prints every scene parameter with its default, unit and allowed range.\n"
     "\n"
     "exit status: 0 ok, 1 I/O error writing outputs, 2 bad input (an unreadable scene file\n"
-    "included), 3 the run went numerically wrong\n";
+    "included), 3 the run went numerically wrong, 4 run --strict and the run had warnings\n";
 
 struct Usage : std::runtime_error {
   using std::runtime_error::runtime_error;
@@ -145,8 +147,10 @@ int run_command(int argc, char** argv) {
   using namespace actspline;
   using namespace actspline::app;
   RunOptions opt;
+  bool strict = false;
   const SceneArgs args =
       parse_scene_args(argc, argv, "run", [&](const std::string& a, auto& value) {
+        if (a == "--strict") return strict = true;
         if (a != "--steps") return false;
         const std::string v = value("a number of steps");
         char* end = nullptr;
@@ -173,6 +177,11 @@ int run_command(int argc, char** argv) {
               report["steps"].get<long>(), report["dt"].get<double>(),
               report["wall_time_s"].get<double>(), opt.out_dir.c_str());
   std::fputs(summary(report).c_str(), stdout);
+  if (strict && !report["warnings"].empty()) {
+    std::fprintf(stderr, "actspline: --strict: %zu warning(s); exit status 4\n",
+                 report["warnings"].size());
+    return 4;
+  }
   return 0;
 }
 

@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -316,6 +317,7 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
   // The pair: the state first, the report last (the commit record), both with the run id; a
   // run without a state removes an older run's (app/output_dir.hpp).
   if (!opt.run_id.empty()) report["run_id"] = opt.run_id;
+  if (const double peak = peak_resident_bytes(); peak > 0) report["peak_memory_bytes"] = peak;
   if (!opt.removed_temporaries.empty()) report["removed_temporaries"] = opt.removed_temporaries;
   if (scene.outputs.state || !failure.empty()) {
     json st = state(sim);
@@ -328,6 +330,15 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
   write_atomically(opt.out_dir + "/report.json", report.dump(2) + "\n");
   if (!failure.empty()) throw NumericalError(failure);
   return report;
+}
+
+double peak_resident_bytes() {
+  // VmHWM: the high-water mark of this process image's resident set (not inherited through
+  // fork and exec, unlike getrusage's ru_maxrss).
+  std::ifstream in("/proc/self/status");
+  for (std::string line; std::getline(in, line);)
+    if (line.rfind("VmHWM:", 0) == 0) return 1024.0 * std::atof(line.c_str() + 6); // kB
+  return 0;
 }
 
 std::string summary(const json& r) {

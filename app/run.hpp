@@ -24,6 +24,10 @@ struct RunOptions {
 template <int D>
 json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions& options);
 
+/// This process's peak resident memory in bytes (VmHWM of /proc/self/status; 0 if unknown).
+/// report.json records it as peak_memory_bytes.
+double peak_resident_bytes();
+
 /// What a run prints after its one-line result: a few indented lines from its report, per
 /// spline its strain, middle-half strain and mean alpha; the body's kinetic energy, momenta,
 /// largest displacement and inverted elements; transfer fallbacks; the solver's counts; and how
