@@ -86,8 +86,6 @@ ResourceEstimate estimate_resources(const json& scene, int dim, const std::strin
     e.spline_points += snakes * 2 * (num(l, "segments") + 1); // two side splines per snake
     if (e.pointer.empty()) e.pointer = "/letters", e.advice = "lower n_along or n_across";
   }
-  if (e.elements < e.spline_points) // the splines dominate
-    e.pointer = "/splines", e.advice = "lower the splines' segments";
   // Peak resident bytes of an implicit co-rotational step (the largest of the integrators: the
   // per-element arrays, the stored linear K, the system matrix and its Cholesky factor), fitted
   // to /usr/bin/time's maximum resident size of two steps of a unit square (rectangle n x n,
@@ -100,8 +98,14 @@ ResourceEstimate estimate_resources(const json& scene, int dim, const std::strin
     e.bytes = 2.2e3 * E;
   else
     e.bytes = 4.5e3 * E * std::max(1.0, std::pow(E / 4.8e4, 0.25));
-  e.bytes += 1e3 * e.spline_points; // points, neighbourhood weights, the pair terms
-  e.bytes += 15e6;                  // the program, its libraries and fonts
+  const double spline_bytes = 1e3 * e.spline_points; // points, neighbourhood weights, pairs
+  if (spline_bytes > e.bytes) {                      // the splines are the larger part: name them
+    const bool letters = scene.contains("letters");
+    e.pointer = letters ? "/letters/segments" : "/splines";
+    e.advice = letters ? "lower /letters/segments" : "lower the splines' segments";
+  }
+  e.bytes += spline_bytes;
+  e.bytes += 15e6; // the program, its libraries and fonts
   return e;
 }
 
@@ -154,8 +158,18 @@ std::string format_bytes(double bytes) {
 }
 
 void check_resources(const ResourceEstimate& e, std::uint64_t limit, const std::string& file) {
-  if (e.bytes <= double(limit)) return;
   char counts[160];
+  // Vertex, element and point indices are ints (Eigen's index types in the meshes): whatever
+  // the memory, more than that is refused (the generators would overflow computing the count).
+  const double most = double(kMaxCount);
+  if (e.vertices > most || e.elements > most || e.spline_points > most) {
+    std::snprintf(counts, sizeof counts, "%.3g elements, %.3g vertices and %.3g spline points",
+                  e.elements, e.vertices, e.spline_points);
+    throw SceneError(file, e.pointer,
+                     std::string("the scene would have ") + counts + "; at most " +
+                         std::to_string(kMaxCount) + " of each are allowed; " + e.advice);
+  }
+  if (e.bytes <= double(limit)) return;
   std::snprintf(counts, sizeof counts, "%s%.3g elements, %.3g vertices and %.3g spline points",
                 e.exact_counts ? "" : "about ", e.elements, e.vertices, e.spline_points);
   throw SceneError(file, e.pointer,

@@ -43,7 +43,12 @@ std::uint64_t parse_memory_size(const std::string& text);
 /// "3.2 GiB", "512 MiB", "900 KiB": a size for messages.
 std::string format_bytes(double bytes);
 
-/// Throws SceneError at the estimate's pointer when its bytes exceed `limit`: the message names
+/// The most vertices, elements or spline points a scene may have: 2^28, well inside the ints
+/// that index meshes and inside the generators' int arithmetic (6 nx ny nz, ...).
+inline constexpr long long kMaxCount = 1LL << 28;
+
+/// Throws SceneError at the estimate's pointer when a count exceeds kMaxCount or its bytes exceed
+/// `limit`: the message names
 /// the estimated elements, vertices and memory, and what to lower or --max-memory.
 void check_resources(const ResourceEstimate& estimate, std::uint64_t limit,
                      const std::string& file);

@@ -3,10 +3,11 @@
 //  - spline_setup: seconds to construct a spline of K control points and sample 40 arc-length
 //    segments from it (Spline<2>, every basis), K = 250 .. 8000, with the fitted exponent of
 //    time against K. Each basis evaluation touches only the (at most 4) control points whose
-//    basis functions are non-zero, so the set-up is linear in K (it was quadratic: 1000 points
-//    0.75 s, 2000 points 2.9 s through `actspline run` before).
+//    basis functions are non-zero, so the set-up is linear in K (it was quadratic: through
+//    `actspline run`, 1000 B-spline points took 0.74 s and 2000 Catmull-Rom points 2.27 s).
 //  - memory: app/resources.cpp's estimate of peak memory against the peak resident size
-//    (getrusage of the child) of `actspline run` on squares and boxes of growing resolution,
+//    (the child's report: peak_memory_bytes) of `actspline run` on squares and boxes of growing
+//    resolution,
 //    two implicit co-rotational steps each; the ratio estimate / measured says how far the
 //    limit behind --max-memory can be trusted.
 //
@@ -18,7 +19,6 @@
 #include "core/spline.hpp"
 
 #include <fcntl.h>
-#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -80,7 +80,9 @@ json spline_setup(const bench::Options& opt) {
   return out;
 }
 
-// Peak resident bytes of `actspline run SCENE` in a child process (this binary).
+// Peak resident bytes of `actspline run SCENE` in a child process (this binary), as the child
+// records it in its report (peak_memory_bytes: its own VmHWM; getrusage's ru_maxrss of a child
+// would include this process's resident size at the fork).
 double child_peak_bytes(const std::string& scene, const std::string& out_dir) {
   const pid_t pid = fork();
   if (pid < 0) throw std::runtime_error("resources: fork failed");
@@ -92,11 +94,12 @@ double child_peak_bytes(const std::string& scene, const std::string& out_dir) {
     _exit(127);
   }
   int status = 0;
-  rusage ru{};
-  if (wait4(pid, &status, 0, &ru) != pid || !WIFEXITED(status) || WEXITSTATUS(status) != 0)
+  if (waitpid(pid, &status, 0) != pid || !WIFEXITED(status) || WEXITSTATUS(status) != 0)
     throw std::runtime_error("resources: actspline run " + scene + " failed (status " +
                              std::to_string(status) + ")");
-  return double(ru.ru_maxrss) * 1024; // kilobytes on Linux
+  std::ifstream in(out_dir + "/report.json");
+  const json report = json::parse(in);
+  return report.at("peak_memory_bytes").get<double>();
 }
 
 json memory(const bench::Options& opt) {
