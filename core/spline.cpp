@@ -12,6 +12,8 @@ Spline<D>::Spline(std::vector<Vec> control_points, Basis basis)
   if (g_.size() < 2) throw Error("a spline needs at least 2 control points");
   for (auto& g : g_)
     if (!g.allFinite()) throw Error("a spline control point is not finite");
+  for (size_t k = 1; k < g_.size(); ++k) polygon_length_ += (g_[k] - g_[k - 1]).norm();
+  for (const auto& g : g_) reach_ = std::max(reach_, g.norm());
   if (basis_ == Basis::BSpline) {
     const int K = int(g_.size());
     degree_ = std::min(3, K - 1);
@@ -198,16 +200,13 @@ template <int D> double Spline<D>::arc(double u0, double u1) const {
     for (int q = 0; q < 7; ++q) r += kGLw[q] * half * tangent(mid + half * kGLx[q]).norm();
     return r;
   };
-  double scale = 0; // a length scale for the absolute tolerance: the control polygon's length
-  for (size_t k = 1; k < g_.size(); ++k) scale += (g_[k] - g_[k - 1]).norm();
-  // The speed |p'| is a difference of control points times the piece count, so it carries a
-  // round-off of about eps (K - 1) max|g_k| that no halving removes: the tolerance never goes
-  // below a few times that (without this floor, 8000 collinear control points recursed to depth
-  // 40 on every interval, 2^40 rule evaluations).
-  double reach = 0;
-  for (const auto& g : g_) reach = std::max(reach, g.norm());
-  const double tol =
-      std::max(1e-13 * scale, 16 * std::numeric_limits<double>::epsilon() * double(pieces) * reach);
+  // The absolute tolerance: 1e-13 of the control polygon's length. The speed |p'| is a
+  // difference of control points times the piece count, so it carries a round-off of about
+  // eps (K - 1) max|g_k| that no halving removes: the tolerance never goes below 16 times that
+  // (without this floor, 8000 collinear control points recursed to depth 40 on every interval,
+  // 2^40 rule evaluations). Both lengths are the constructor's (arc() is called O(n) times).
+  const double tol = std::max(1e-13 * polygon_length_, 16 * std::numeric_limits<double>::epsilon() *
+                                                           double(pieces) * reach_);
   auto adapt = [&](auto&& self, double lo, double hi, double whole, int depth) -> double {
     const double mid = 0.5 * (lo + hi), left = rule(lo, mid), right = rule(mid, hi);
     if (depth >= 40 || std::abs(left + right - whole) <= tol * (hi - lo)) return left + right;

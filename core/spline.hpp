@@ -57,6 +57,8 @@ private:
   Basis basis_;
   int degree_ = 1;
   std::vector<double> knots_; // clamped uniform knot vector (B-spline only)
+  double polygon_length_ = 0; // sum of |g_{k+1} - g_k|: arc()'s length scale
+  double reach_ = 0;          // max |g_k|: the scale of arc()'s round-off
 };
 
 extern template class Spline<2>;

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <numbers>
 #include <sstream>
 
 namespace actspline::src2d {
@@ -291,7 +292,7 @@ RigidWorld::RigidWorld(const Mesh<2>& mesh, RigidWorldSpec spec) : spec_(std::mo
     // Wrapped to [-pi, pi] (exactly the angle when it is already there): a finite angle such as
     // 1e300 rad would be an infinite float, which b2Body asserts against (found by
     // tests/fuzz/fuzz_rigid_world).
-    bd.angle = float(std::remainder(b.angle, 2 * M_PI));
+    bd.angle = float(std::remainder(b.angle, 2 * std::numbers::pi));
     bd.linearDamping = float(b.linear_damping);
     bd.angularDamping = float(b.angular_damping);
     bd.allowSleep = spec_.allow_sleep;

@@ -70,8 +70,8 @@ struct RigidBodySpec {
   Shape shape = Shape::Box;
   bool dynamic = false;                               ///< a prop (true) or a static obstacle/wall
   Eigen::Vector2d position = Eigen::Vector2d::Zero(); ///< body origin in the world [m]
-  double angle = 0;                                   ///< [rad]
-  Eigen::Vector2d size = Eigen::Vector2d(0.1, 0.1);   ///< Box: full width and height [m], > 0
+  double angle = 0; ///< [rad]; Box2D holds it wrapped to [-pi, pi] (and reports it so)
+  Eigen::Vector2d size = Eigen::Vector2d(0.1, 0.1); ///< Box: full width and height [m], > 0
   /// Circle: radius [m] (> 0). Edge: half-thickness [m] (> 0): the edge is the capsule of that
   /// radius around the segment, so a vertex that crossed it by less than the radius still gets
   /// pushed back to the side it came from.
