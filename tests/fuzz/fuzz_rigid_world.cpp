@@ -50,6 +50,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     b.friction = value(in);
     b.restitution = in.ConsumeFloatingPointInRange(-0.5, 1.5);
     b.ground_friction = in.ConsumeBool() ? value(in) : 0.0;
+    b.linear_damping = in.ConsumeBool() ? value(in) : 0.0;
+    b.angular_damping = in.ConsumeBool() ? value(in) : 0.0;
     ws.bodies.push_back(b);
   }
   if (in.ConsumeBool()) {

@@ -50,6 +50,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     if (e.elements > 2000 || e.spline_points > 2000 || j.contains("letters") || type == "arm" ||
         type == "file")
       return 0;
+    j["integrator"]["threads"] = 1; // one thread: up to 256 OpenMP threads under ASan is slow
     if (dim == 2)
       build_and_step<2>(j);
     else

@@ -41,7 +41,9 @@ private:
 /// target is a finding: the target aborts, so libFuzzer saves the input.
 inline void check_message(const std::runtime_error& e) {
   const std::string m = e.what();
-  if (m.empty() || m.find('\n') != std::string::npos) {
+  bool control = false; // a newline, a tab, any control character breaks "one line"
+  for (const char c : m) control = control || static_cast<unsigned char>(c) < 0x20;
+  if (m.empty() || control) {
     std::fprintf(stderr, "finding: an error message that is not one line: [%s]\n", m.c_str());
     std::abort();
   }
