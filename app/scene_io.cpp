@@ -1,5 +1,6 @@
 #include "app/scene_io.hpp"
 #include "app/strict_json.hpp"
+#include "core/text.hpp"
 
 #include "app/letters.hpp"
 #include "app/scene_schema.hpp"
@@ -37,7 +38,7 @@ void apply_overrides(json& scene, const std::vector<std::string>& sets, const st
   for (const auto& s : sets) {
     const auto eq = s.find('=');
     if (eq == std::string::npos || s.empty() || s[0] != '/')
-      throw std::runtime_error("--set " + s + ": expected /json/pointer=value");
+      throw std::runtime_error("--set " + printable(s) + ": expected /json/pointer=value");
     const std::string ptr = s.substr(0, eq), text = s.substr(eq + 1);
     // The argument as a message shows it: quoted, escaped, invalid UTF-8 replaced.
     std::string shown = json(s).dump(-1, ' ', false, json::error_handler_t::replace);

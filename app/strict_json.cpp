@@ -1,5 +1,7 @@
 #include "app/strict_json.hpp"
 
+#include "core/text.hpp"
+
 #include <cctype>
 #include <cmath>
 #include <cstdlib>
@@ -165,7 +167,7 @@ private:
       const double v = std::strtod(tok.c_str(), nullptr);
       if (!std::isfinite(v)) {
         const std::string ptr = pointer();
-        fail(p, (ptr.empty() ? std::string() : ptr + ": ") + "the number " + tok +
+        fail(p, (ptr.empty() ? std::string() : ptr + ": ") + "the number " + printable(tok) +
                     " is outside the range of a double (magnitude at most 1.8e308)");
       }
     }

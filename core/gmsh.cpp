@@ -1,4 +1,5 @@
 #include "core/gmsh.hpp"
+#include "core/text.hpp"
 
 #include <Eigen/Dense>
 
@@ -68,9 +69,7 @@ public:
   [[noreturn]] void fail(const std::string& what) const { fail_at(number_, what); }
   /// "expected <what>, got '<line>'".
   [[noreturn]] void expected(const std::string& what) const {
-    std::string shown(whole_.substr(0, 60));
-    if (whole_.size() > 60) shown += "...";
-    fail("expected " + what + ", got '" + shown + "'");
+    fail("expected " + what + ", got '" + printable(whole_) + "'");
   }
 
   long long integer(size_t i, const std::string& what) const {

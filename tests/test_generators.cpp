@@ -893,6 +893,18 @@ TEST_CASE_TEMPLATE("Gmsh reader: boundary elements are counted, other dropped el
   }
 }
 
+TEST_CASE("Gmsh reader: a line quoted in a message has its control characters escaped") {
+  // The fuzz target's finding: "got '...'" echoed a carriage return or a vertical tab, and the
+  // message no longer was one line on a terminal.
+  const TempDir dir;
+  const std::string f = dir.file("ctl.msh", std::string("\r\x0b\n"));
+  CHECK_THROWS_WITH_AS(actspline::read_gmsh<3>(f),
+                       (f + ":1: expected $MeshFormat (is this a Gmsh .msh file?), got "
+                            "'\\x0d\\x0b'")
+                           .c_str(),
+                       Error);
+}
+
 TEST_CASE("Gmsh reader: a node count the file cannot hold is an error before any allocation") {
   // Issue 13, item 6: an MSH 4.1 block announcing 4e8 nodes took 3.1 GB and 10 s before failing.
   const TempDir dir;

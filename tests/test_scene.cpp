@@ -229,6 +229,9 @@ TEST_CASE("--set overrides a value before validation") {
   CHECK_THROWS_WITH(apply_overrides(m, {"/outputs/new/x/7=1"}, "s.json"),
                     "s.json: /outputs/new/x/7: --set: /outputs/new/x does not exist, so index "
                     "\"7\" names nothing; an index must name an entry of an existing array");
+  // An argument without '=' is quoted with its control characters escaped (a fuzz finding).
+  CHECK_THROWS_WITH(apply_overrides(m, {"--set va\bx"}, "s.json"),
+                    "--set --set va\\x08x: expected /json/pointer=value");
   // A key that holds null is missing too (the reviewer's way around the first guard), and a
   // pointer through a number or into an array by name says what is there, on one line.
   json nul = bar();

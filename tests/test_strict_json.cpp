@@ -79,6 +79,10 @@ TEST_CASE("numbers outside a double, NaN and Infinity are named with their place
   CHECK(error_of("[1, -2e999]") ==
         "s.json:1:5: /1: the number -2e999 is outside the range of a double (magnitude at most "
         "1.8e308)");
+  // The fuzz target's finding: a control character inside the number's text is quoted escaped.
+  CHECK(error_of("[0.01e308796{\b]") ==
+        "s.json:1:2: /0: the number 0.01e308796{\\x08 is outside the range of a double "
+        "(magnitude at most 1.8e308)");
   CHECK(error_of(R"({"a": NaN})")
             .rfind("s.json:1:7: malformed JSON: JSON has no NaN or Infinity: give a finite number",
                    0) == 0);
