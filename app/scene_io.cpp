@@ -102,8 +102,11 @@ void apply_overrides(json& scene, const std::vector<std::string>& sets, const st
     }
     try {
       scene[json::json_pointer(ptr)] = value;
-    } catch (const json::exception& e) {
-      throw SceneError(file, ptr, std::string("--set cannot set this field: ") + e.what());
+    } catch (const json::exception&) {
+      // Named by the escaped pointer (the raw one may hold control characters: a fuzz finding).
+      throw SceneError(file, at,
+                       "--set: not a JSON pointer this scene can take (RFC 6901: tokens separated "
+                       "by '/', '~' only as ~0 or ~1)");
     }
   }
 }

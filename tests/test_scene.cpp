@@ -6,6 +6,7 @@
 
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <array>
 #include <cstdio>
 #include <filesystem>
@@ -232,6 +233,19 @@ TEST_CASE("--set overrides a value before validation") {
   // An argument without '=' is quoted with its control characters escaped (a fuzz finding).
   CHECK_THROWS_WITH(apply_overrides(m, {"--set va\bx"}, "s.json"),
                     "--set --set va\\x08x: expected /json/pointer=value");
+  // An invalid escape is named by the escaped pointer; the fuzz target's input (backspaces and
+  // a NUL in the pointer) gives a message without a control character.
+  CHECK_THROWS_WITH(apply_overrides(m, {"/a~2b=1"}, "s.json"),
+                    "s.json: /a~02b: --set: not a JSON pointer this scene can take (RFC 6901: "
+                    "tokens separated by '/', '~' only as ~0 or ~1)");
+  try {
+    apply_overrides(m, {std::string("/splinradies~0/s\b\b\bal//\0sypes/nts=8", 35)}, "s.json");
+    FAIL("no error");
+  } catch (const std::runtime_error& e) {
+    const std::string w = e.what();
+    CAPTURE(w);
+    CHECK(std::none_of(w.begin(), w.end(), [](char c) { return (unsigned char)c < 0x20; }));
+  }
   // A key that holds null is missing too (the reviewer's way around the first guard), and a
   // pointer through a number or into an array by name says what is there, on one line.
   json nul = bar();
