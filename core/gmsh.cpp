@@ -64,7 +64,8 @@ public:
   const std::string& path() const { return path_; }
 
   [[noreturn]] void fail_at(int line, const std::string& what) const {
-    throw Error(path_ + ":" + std::to_string(line) + ": " + what);
+    // Every message quotes the file's text escaped: it stays one line whatever the file holds.
+    throw Error(path_ + ":" + std::to_string(line) + ": " + printable(what, what.size()));
   }
   [[noreturn]] void fail(const std::string& what) const { fail_at(number_, what); }
   /// "expected <what>, got '<line>'".

@@ -903,6 +903,11 @@ TEST_CASE("Gmsh reader: a line quoted in a message has its control characters es
                             "'\\x0d\\x0b'")
                            .c_str(),
                        Error);
+  // Every message of the reader, not only "got": a stray end marker with a control character.
+  const std::string g =
+      dir.file("end.msh", std::string("$MeshFormat\n2.2 0 8\n$EndMeshFormat\n$EndX\x10\n"));
+  CHECK_THROWS_WITH_AS(actspline::read_gmsh<3>(g),
+                       (g + ":4: unexpected $EndX\\x10 outside its section").c_str(), Error);
 }
 
 TEST_CASE("Gmsh reader: a node count the file cannot hold is an error before any allocation") {
