@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <stdexcept>
 #include <unistd.h>
 
@@ -19,12 +20,16 @@ double num(const json& j, const char* key) {
 // documentation in src2d/generators.hpp and src3d/generators.hpp).
 void count_mesh(const json& mesh, int dim, const std::string& file, ResourceEstimate& e) {
   const std::string type = mesh.at("type").get<std::string>();
-  if (type == "rectangle" || type == "capsule") e.advice = "lower /mesh/nx or /mesh/ny";
-  if (type == "snake") e.advice = "lower /mesh/n_along or /mesh/n_across";
-  if (type == "box") e.advice = "lower /mesh/nx, /mesh/ny or /mesh/nz";
-  if (type == "cylinder") e.advice = "lower /mesh/n_along or /mesh/n_radial";
-  if (type == "arm") e.advice = "raise /mesh/size or /mesh/torso_size";
-  if (type == "inline" || type == "file") e.advice = "use a coarser mesh";
+  // What to change when the scene is too large, by the fields that set its size.
+  static const std::map<std::string, std::string> advice = {
+      {"rectangle", "lower /mesh/nx or /mesh/ny"},
+      {"capsule", "lower /mesh/nx or /mesh/ny"},
+      {"snake", "lower /mesh/n_along or /mesh/n_across"},
+      {"box", "lower /mesh/nx, /mesh/ny or /mesh/nz"},
+      {"cylinder", "lower /mesh/n_along or /mesh/n_radial"},
+      {"arm", "raise /mesh/size or /mesh/torso_size"}};
+  const auto a = advice.find(type);
+  e.advice = a != advice.end() ? a->second : "use a coarser mesh"; // inline, file
   if (type == "rectangle") {
     const double nx = num(mesh, "nx"), ny = num(mesh, "ny");
     e.vertices += (nx + 1) * (ny + 1), e.elements += 2 * nx * ny;

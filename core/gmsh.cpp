@@ -339,7 +339,7 @@ template <int D> struct Parser {
     const int start = in.number();
     while (in.next())
       if (in.trimmed() == end) return;
-    in.fail_at(start, "section $" + printable(name) + " has no " + printable(end));
+    in.fail_at(start, "section $" + name + " has no " + end); // fail_at escapes
   }
 
   void read_format() {
