@@ -86,13 +86,17 @@ target_link_libraries(actspline_render PUBLIC actspline_core PkgConfig::CAIRO Pk
 
 # app: JSON scenes and the `actspline` command (the only place nlohmann-json is included).
 file(GLOB ACTSPLINE_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/app/*.cpp)
-list(REMOVE_ITEM ACTSPLINE_APP_SOURCES ${CMAKE_SOURCE_DIR}/app/main.cpp)
 add_library(actspline_app STATIC ${ACTSPLINE_APP_SOURCES})
 target_link_libraries(actspline_app PUBLIC actspline_src2d actspline_src3d actspline_render
                                            nlohmann_json::nlohmann_json)
 # bench: the benchmark suites behind `actspline bench` (bench/bench.hpp).
 add_subdirectory(bench)
-add_executable(actspline ${CMAKE_SOURCE_DIR}/app/main.cpp)
+# cli: the `actspline` command, above app/ and bench/: subcommands, their options, ranges and
+# choices and every --help from CLI11 (Debian libcli11-dev, header-only).
+find_path(CLI11_INCLUDE_DIR CLI/CLI.hpp REQUIRED)
+file(GLOB ACTSPLINE_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/cli/*.cpp)
+add_executable(actspline ${ACTSPLINE_CLI_SOURCES})
+target_include_directories(actspline PRIVATE ${CLI11_INCLUDE_DIR})
 target_link_libraries(actspline PRIVATE actspline_app actspline_bench)
 target_compile_definitions(actspline PRIVATE ACTSPLINE_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 

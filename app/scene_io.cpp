@@ -25,8 +25,19 @@ namespace actspline::app {
 json read_json(const std::string& path) {
   std::error_code ec;
   const auto st = std::filesystem::status(path, ec);
+  if (!ec && std::filesystem::is_directory(st)) {
+    // A lesson's folder given for its scene: name the scenes in it.
+    std::vector<std::string> scenes;
+    for (const auto& entry : std::filesystem::directory_iterator(path, ec))
+      if (entry.path().extension() == ".json") scenes.push_back(entry.path().string());
+    std::sort(scenes.begin(), scenes.end());
+    std::string hint = "give a scene file";
+    for (size_t i = 0; i < scenes.size() && i < 3; ++i)
+      hint += (i == 0 ? ", e.g. " : " or ") + scenes[i];
+    throw SceneError(path, "", "is a directory, not a scene file; " + hint);
+  }
   if (!ec && std::filesystem::exists(st) && !std::filesystem::is_regular_file(st))
-    throw SceneError(path, "", "not a regular file (a directory, FIFO or device); give a file");
+    throw SceneError(path, "", "not a regular file (a FIFO or device); give a scene file");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw SceneError(path, "", "cannot open the file");
   std::stringstream ss;

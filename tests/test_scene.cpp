@@ -279,7 +279,27 @@ TEST_CASE("the command line: one-line errors, exit codes, nothing half-written")
   CHECK_FALSE(fs::exists(out / "report.json"));
   const Result u = run_cli("run " + f + " --frobnicate");
   CHECK(u.status == 2);
-  CHECK(u.err.rfind("actspline: unknown option --frobnicate\n", 0) == 0);
+  CHECK(u.err == "actspline: The following argument was not expected: --frobnicate; see actspline "
+                 "run --help\n");
+  // A first word that is no command, and no command at all, name the commands there are.
+  const Result c = run_cli("frobnicate " + f);
+  CHECK(c.status == 2);
+  CHECK(c.err.rfind("actspline: unknown command 'frobnicate'; commands: run, figure, ", 0) == 0);
+  CHECK(run_cli("").err.rfind("actspline: no command given; commands: run, figure, ", 0) == 0);
+  // Each command has its own help, on stdout, exit status 0.
+  const Result h = run_cli("figure --help");
+  CHECK(h.status == 0);
+  CHECK(h.out.find("--stage TEXT:{a,b,c,d,all}=all") != std::string::npos);
+  CHECK(h.out.find("--steps") == std::string::npos); // run's option, not figure's
+  // A directory given as the scene (a lesson's folder) names the scene files in it.
+  const fs::path lesson = temp_dir() / "lesson_dir";
+  fs::create_directories(lesson);
+  write("lesson_dir/b.json", "{}"), write("lesson_dir/a.json", "{}");
+  const Result d = run_cli("run " + lesson.string());
+  CHECK(d.status == 2);
+  CHECK(d.err == "actspline: " + lesson.string() + ": is a directory, not a scene file; give a " +
+                     "scene file, e.g. " + (lesson / "a.json").string() + " or " +
+                     (lesson / "b.json").string() + "\n");
   const Result m = run_cli("run " + (temp_dir() / "missing.json").string());
   CHECK(m.status == 2);
   CHECK(m.err ==
@@ -353,17 +373,17 @@ TEST_CASE("step counts in checked arithmetic: no run of 0 steps or without end f
   // --steps parses strictly: no leading blank, no saturation of a huge count.
   r = run_cli("run " + f + " --steps ' 5' --out " + out.string());
   CHECK(r.status == 2);
-  CHECK(r.err.rfind("actspline: --steps must be a whole number from 0 to 1000000000 (got  5)\n",
-                    0) == 0);
+  CHECK(r.err == "actspline: --steps: must be a whole number from 0 to 1000000000 (got  5); see "
+                 "actspline run --help\n");
   r = run_cli("run " + f + " --steps 100000000000000000000000 --out " + out.string());
   CHECK(r.status == 2);
-  CHECK(r.err.rfind("actspline: --steps must be a whole number from 0 to 1000000000 (got "
-                    "100000000000000000000000)\n",
+  CHECK(r.err.rfind("actspline: --steps: must be a whole number from 0 to 1000000000 (got "
+                    "100000000000000000000000); ",
                     0) == 0);
   // figure --time: inf is refused, and a finite time too large for dt is refused by its count.
   r = run_cli("figure " + f + " --time inf --out " + out.string());
   CHECK(r.status == 2);
-  CHECK(r.err.rfind("actspline: --time must be a number of seconds >= 0 (got inf)\n", 0) == 0);
+  CHECK(r.err.rfind("actspline: --time: must be a number of seconds >= 0 (got inf); ", 0) == 0);
   r = run_cli("figure " + f + " --time 1e300 --out " + out.string());
   CHECK(r.status == 2);
   CHECK(r.err == "actspline: " + f +
@@ -532,5 +552,5 @@ TEST_CASE("--max-memory reads sizes in bytes, K, M, G or T and refuses anything 
                           .c_str());
   const Result r = run_cli("run x.json --max-memory 8Q");
   CHECK(r.status == 2);
-  CHECK(r.err.rfind("actspline: --max-memory must be a size in bytes", 0) == 0);
+  CHECK(r.err.rfind("actspline: --max-memory: must be a size in bytes", 0) == 0);
 }

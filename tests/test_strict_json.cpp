@@ -165,7 +165,7 @@ TEST_CASE("a FIFO, device or directory given as a scene or mesh is refused at on
   } catch (const std::exception& x) {
     e = x.what();
   }
-  CHECK(e == fifo + ": not a regular file (a directory, FIFO or device); give a file");
+  CHECK(e == fifo + ": not a regular file (a FIFO or device); give a scene file");
   try {
     actspline::read_gmsh<2>(fifo);
   } catch (const std::exception& x) {
@@ -178,7 +178,7 @@ TEST_CASE("a FIFO, device or directory given as a scene or mesh is refused at on
   } catch (const std::exception& x) {
     e = x.what();
   }
-  CHECK(e == "/dev/zero: not a regular file (a directory, FIFO or device); give a file");
+  CHECK(e == "/dev/zero: not a regular file (a FIFO or device); give a scene file");
   std::filesystem::remove_all(dir);
 }
 

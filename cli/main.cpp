@@ -1,0 +1,304 @@
+// actspline: the command line. The entry point sits above app/ (scenes, runs, figures) and
+// bench/ (the benchmark suites); each subcommand has its own --help (CLI11).
+//
+//   actspline run SCENE.json [--out DIR] [--steps N] [--set /json/pointer=value ...] ...
+//   actspline figure SCENE.json [--stage a|b|c|d|all] [--time T] ...
+//   actspline sweep SCENE.json --vary /json/pointer=v1,v2,... [--metric /pointer] --out DIR
+//   actspline bench [--quick] [--only SUITE[,SUITE]] [--list] [--out DIR]
+//   actspline params            every scene parameter with default, unit and range (Markdown)
+//
+// Exit status: 0 ok, 1 I/O error writing outputs, 2 bad input, 3 numerical failure, 4 --strict
+// with warnings.
+#include "app/figure.hpp"
+#include "app/output_dir.hpp"
+#include "app/resources.hpp"
+#include "app/run.hpp"
+#include "app/scene_io.hpp"
+#include "app/scene_schema.hpp"
+#include "bench/bench.hpp"
+#include "cli/options.hpp"
+
+#include <CLI/CLI.hpp>
+
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <string>
+#include <vector>
+
+namespace {
+
+using actspline::cli::cat;
+using actspline::cli::Usage;
+
+constexpr const char* kExitStatus =
+    "exit status: 0 ok, 1 I/O error writing outputs, 2 bad input (an unreadable scene file\n"
+    "included), 3 the run went numerically wrong, 4 run --strict and the run had warnings";
+
+/// What `run`, `figure` and `sweep` share: one scene file, --out DIR, --set /ptr=value,
+/// --threads, --max-memory.
+struct SceneArgs {
+  std::string scene_file, out_dir;
+  std::vector<std::string> sets;
+  std::string threads, max_memory;
+};
+
+void add_scene_options(CLI::App& cmd, SceneArgs& a, const char* out_help) {
+  cmd.add_option("SCENE", a.scene_file, "the scene file (JSON)")->required();
+  cmd.add_option("--out", a.out_dir, out_help);
+  cmd.add_option("--set", a.sets,
+                 "overrides one scene value before validation, e.g. "
+                 "--set /splines/0/activation/keys/1/alpha=0.8 (lesson 01; repeatable)")
+      ->type_name("/json/pointer=value");
+  cmd.add_option("--threads", a.threads,
+                 "sets /integrator/threads (element loops; results do not depend on it)")
+      ->type_name("N");
+  cmd.add_option("--max-memory", a.max_memory,
+                 "refuses a scene whose estimated memory is larger, before building it "
+                 "(default half the machine's memory)")
+      ->type_name("SIZE")
+      ->check(actspline::cli::memory_size());
+}
+
+/// The scene file with its --set overrides, validated and with every default filled in, and
+/// refused before anything is built when its estimated memory exceeds --max-memory.
+actspline::app::json load_scene(SceneArgs& a, int& dim) {
+  using namespace actspline::app;
+  if (a.out_dir.empty())
+    a.out_dir = cat("out/", std::filesystem::path(a.scene_file).stem().string());
+  std::vector<std::string> sets = a.sets;
+  if (!a.threads.empty()) sets.push_back("/integrator/threads=" + a.threads); // validated
+  json j = read_json(a.scene_file);
+  apply_overrides(j, sets, a.scene_file);
+  dim = resolve(j, a.scene_file);
+  const std::uint64_t limit =
+      a.max_memory.empty() ? default_memory_limit() : parse_memory_size(a.max_memory);
+  check_resources(estimate_resources(j, dim, a.scene_file), limit, a.scene_file);
+  return j;
+}
+
+int run_command(SceneArgs& a, long steps, bool strict) {
+  using namespace actspline;
+  using namespace actspline::app;
+  int dim = 2;
+  json j = load_scene(a, dim);
+  RunOptions opt;
+  opt.steps = steps;
+  opt.out_dir = a.out_dir;
+  opt.progress = true;
+  const std::string& file = a.scene_file;
+  const OutputDir out(opt.out_dir); // created, locked, cleared of a killed run's temporaries
+  opt.run_id = out.run_id();
+  opt.removed_temporaries = out.removed();
+  const json report = dim == 2 ? run<2>(build_scene<2>(j, file), file, opt)
+                               : run<3>(build_scene<3>(j, file), file, opt);
+  std::printf("%s: %ld steps of %g s in %.3f s; wrote %s/report.json\n", file.c_str(),
+              report["steps"].get<long>(), report["dt"].get<double>(),
+              report["wall_time_s"].get<double>(), opt.out_dir.c_str());
+  std::fputs(summary(report).c_str(), stdout);
+  if (strict && !report["warnings"].empty()) {
+    std::fprintf(stderr, "actspline: --strict: %zu warning(s); exit status 4\n",
+                 report["warnings"].size());
+    return 4;
+  }
+  return 0;
+}
+
+struct FigureArgs {
+  std::string stage = "all", format = "png", size, view, look, section;
+  double time = -1;
+};
+
+int figure_command(SceneArgs& a, const FigureArgs& f) {
+  using namespace actspline;
+  using namespace actspline::app;
+  FigureRequest req;
+  req.stage = render::parse_stage(f.stage);
+  req.options.format = render::parse_format(f.format);
+  if (f.time >= 0) req.time = f.time;
+  if (!f.size.empty()) {
+    const auto [w, h] = cli::parse_size(f.size);
+    req.options.width = w, req.options.height = h;
+  }
+  if (!f.view.empty()) {
+    const auto v = cli::parse_view(f.view);
+    req.azimuth = v.azimuth, req.elevation = v.elevation;
+    if (!v.projection.empty()) req.projection = v.projection;
+  }
+  req.look = f.look;
+  if (!f.section.empty()) {
+    const auto s = cli::parse_section(f.section);
+    req.section = true;
+    req.cut_point = render::Vec3(s[0], s[1], s[2]);
+    req.cut_normal = render::Vec3(s[3], s[4], s[5]);
+    if (req.look.empty()) req.look = "section";
+  }
+  int dim = 2;
+  const json j = load_scene(a, dim);
+  if (dim != 3 && (req.section || req.look == "section"))
+    throw Usage("--section and --look section need a 3D scene");
+  req.out_dir = a.out_dir;
+  const OutputDir out(req.out_dir, /*for_run=*/false); // locked: no run writes here meanwhile
+  const std::string& file = a.scene_file;
+  const auto written = dim == 2 ? figure(build_scene<2>(j, file), file, req)
+                                : figure(build_scene<3>(j, file), file, req);
+  for (const auto& path : written) std::printf("wrote %s\n", path.c_str());
+  return 0;
+}
+
+int bench_command(actspline::bench::Options opt, const std::vector<std::string>& only, bool list) {
+  if (list) {
+    for (const auto& s : actspline::bench::suites())
+      std::printf("%-12s %s\n", s.name.c_str(), s.what.c_str());
+    return 0;
+  }
+  const auto summary = actspline::bench::run_suites(opt, only);
+  std::printf("bench: %zu suite(s) in %.1f s; wrote %s/bench.json\n", summary["suites"].size(),
+              summary["wall_time_s"].get<double>(), opt.out_dir.c_str());
+  return 0;
+}
+
+int main_checked(int argc, char** argv) {
+  CLI::App app{"actspline: activation splines in soft 2D and 3D bodies", "actspline"};
+  app.require_subcommand(1);
+  app.footer(kExitStatus);
+
+  SceneArgs scene;
+  long steps = -1;
+  bool strict = false;
+  auto* run = app.add_subcommand("run", "runs a scene; writes DIR/report.json and state.json");
+  add_scene_options(*run, scene, "the output directory (default out/<scene name>)");
+  run->add_option("--steps", steps, "replaces duration / dt (0 to 1000000000)")
+      ->check(actspline::cli::whole_number(0, actspline::app::kMaxSteps));
+  run->add_flag("--strict", strict,
+                "a run with warnings (inverted elements, fallbacks, ...) exits with status 4");
+  run->footer(
+      "It also draws what the scene's outputs ask for: figures at chosen times (DIR/figures/),\n"
+      "frames every k steps (DIR/frames/, DIR/flipbook.html, a video with ffmpeg), a time-lapse\n"
+      "(DIR/timelapse.png), Figure 1 (DIR/figure1.png), charts of the time series (DIR/charts/)\n"
+      "and files for ParaView (DIR/vtk/, DIR/body.pvd). After the run it prints a summary:\n"
+      "spline strains, momentum, energy, inverted elements, fallbacks, solver convergence and\n"
+      "the warnings (also in report.json).\n\n" +
+      std::string(kExitStatus));
+
+  FigureArgs fig;
+  auto* figure =
+      app.add_subcommand("figure", "runs a scene up to time T and draws the stages of Figure 2");
+  add_scene_options(*figure, scene,
+                    "the output directory (default out/<scene name>); writes "
+                    "DIR/<scene>-<stage>.<ext>");
+  figure
+      ->add_option("--stage", fig.stage,
+                   "a binding, b spline forces, c transfer, d update, all (four panels)")
+      ->check(CLI::IsMember({"a", "b", "c", "d", "all"}))
+      ->capture_default_str();
+  figure->add_option("--time", fig.time, "the time [s] (default: the scene's duration)")
+      ->type_name("T")
+      ->check(actspline::cli::seconds());
+  figure->add_option("--format", fig.format, "the file format")
+      ->check(CLI::IsMember({"png", "svg", "pdf"}))
+      ->capture_default_str();
+  figure->add_option("--size", fig.size, "width x height in px (H = 0: from the body's shape)")
+      ->type_name("WxH")
+      ->check(actspline::cli::size_check());
+  figure->add_option("--view", fig.view, "3D: azimuth and elevation [deg] and the projection")
+      ->type_name("AZ,EL[,persp|ortho]")
+      ->check(actspline::cli::view_check());
+  figure->add_option("--look", fig.look, "3D: how the body is drawn")
+      ->check(CLI::IsMember({"auto", "surface", "see-through", "section"}));
+  figure
+      ->add_option("--section", fig.section,
+                   "3D: a cut plane through point X,Y,Z [m] with normal NX,NY,NZ "
+                   "(implies --look section)")
+      ->type_name("X,Y,Z,NX,NY,NZ")
+      ->check(actspline::cli::section_check());
+
+  actspline::bench::Options bopt;
+  bopt.source_dir = ACTSPLINE_SOURCE_DIR;
+  bopt.progress = true;
+  std::vector<std::string> only;
+  bool list = false;
+  auto* bench = app.add_subcommand(
+      "bench", "runs the benchmark suites; writes DIR/<suite>.json, charts and DIR/bench.json");
+  bench->add_flag("--quick", bopt.quick, "a reduced sweep that checks the output's shape");
+  bench->add_option("--only", only, "the suites to run (see --list)")
+      ->delimiter(',')
+      ->type_name("SUITE[,SUITE]");
+  bench->add_flag("--list", list, "names the suites");
+  bench->add_option("--out", bopt.out_dir, "the output directory")->capture_default_str();
+  bench->add_option("--source", bopt.source_dir, "the repository root (lesson scenes)")
+      ->capture_default_str();
+
+  auto* params = app.add_subcommand(
+      "params", "prints every scene parameter with its default, unit and allowed range");
+
+  app.set_help_all_flag("--help-all", "every command's options");
+  app.get_formatter()->column_width(28);
+  // A first word that is no command: say so, and which there are.
+  std::string names;
+  for (const auto* s : app.get_subcommands({}))
+    names += (names.empty() ? "" : ", ") + s->get_name();
+  if (argc < 2) throw Usage(cat("no command given; commands: ", names, " (see actspline --help)"));
+  bool known = false;
+  for (const auto* s : app.get_subcommands({})) known = known || s->get_name() == argv[1];
+  if (const std::string first = argv[1]; first[0] != '-' && !known)
+    throw Usage(cat("unknown command '", first, "'; commands: ", names, " (see actspline --help)"));
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp&) {
+    std::cout << app.help();
+    return 0;
+  } catch (const CLI::CallForAllHelp&) {
+    std::cout << app.help("", CLI::AppFormatMode::All);
+    return 0;
+  } catch (const CLI::ParseError& e) {
+    // "actspline: <what>" and where to read more: the failing command's --help.
+    const CLI::App* sub = nullptr;
+    for (const auto* s : app.get_subcommands()) sub = s;
+    if (e.get_name() == "CallForHelp" && sub) {
+      std::cout << sub->help();
+      return 0;
+    }
+    throw Usage(
+        cat(e.what(), "; see actspline", sub ? " " + sub->get_name() : std::string(), " --help"));
+  }
+  if (run->parsed()) return run_command(scene, steps, strict);
+  if (figure->parsed()) return figure_command(scene, fig);
+  if (bench->parsed()) return bench_command(bopt, only, list);
+  if (params->parsed()) {
+    std::cout << actspline::app::document(actspline::app::scene_schema());
+    return 0;
+  }
+  return 0;
+}
+
+} // namespace
+
+int main(int argc, char** argv) {
+  try {
+    return main_checked(argc, argv);
+  } catch (const Usage& e) {
+    std::fprintf(stderr, "actspline: %s\n", e.what());
+    return 2;
+  } catch (const actspline::NumericalError& e) {
+    std::fprintf(stderr, "actspline: numerical failure: %s (last good state written)\n", e.what());
+    return 3;
+  } catch (const actspline::app::SceneError& e) {
+    std::fprintf(stderr, "actspline: %s\n", e.what());
+    return 2;
+  } catch (const actspline::app::OutputError& e) {
+    // Say what was written before the failure (the report is written last).
+    const auto& w = actspline::app::written_files();
+    std::string done =
+        w.empty() ? "nothing was written"
+                  : std::to_string(w.size()) + " file(s) written before it, the last " + w.back();
+    std::fprintf(stderr, "actspline: %s; %s\n", e.what(), done.c_str());
+    return 1;
+  } catch (const std::filesystem::filesystem_error& e) {
+    std::fprintf(stderr, "actspline: %s\n", e.what());
+    return 1;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "actspline: %s\n", e.what());
+    return 2;
+  }
+}
