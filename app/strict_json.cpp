@@ -220,6 +220,12 @@ json parse_json_strictly(const std::string& text, const std::string& where, bool
     const bool literal = word == "nan" || word == "-nan" || word == "infinity" ||
                          word == "-infinity" || word == "inf" || word == "-inf";
     if (literal) msg = "JSON has no NaN or Infinity: give a finite number";
+    // A comment: nlohmann stops at its '/' (the byte it read last).
+    const bool comment = at < text.size() && text[at] == '/' && at + 1 < text.size() &&
+                         (text[at + 1] == '/' || text[at + 1] == '*');
+    if (comment)
+      msg = "JSON has no comments (// or /* */): remove it, or say it in the scene's "
+            "\"description\" string";
     throw JsonSyntaxError(scan.located(p, "malformed JSON: " + msg), literal);
   } catch (const json::out_of_range&) {
     scan.check_values(); // the number that overflowed, with its place

@@ -206,3 +206,12 @@ TEST_CASE("a --set index too long for a number is past the end, not a crash") {
   CHECK(e == "s.json: /splines/99999999999999999999: --set: index 99999999999999999999 is past "
              "the end of /splines (it has 2 entries)");
 }
+
+TEST_CASE("a comment in a scene gets a message that JSON has none, at its line and column") {
+  const std::string expected = ": malformed JSON: JSON has no comments (// or /* */): remove it, "
+                               "or say it in the scene's \"description\" string";
+  CHECK(error_of("{\n  // the bar\n  \"dimension\": 2\n}") == "s.json:2:3" + expected);
+  CHECK(error_of("{\"dimension\": 2, /* 2D */ \"duration\": 1}") == "s.json:1:18" + expected);
+  // A division is no comment: nlohmann's own message.
+  CHECK(error_of("{\"a\": 1/2}").find("comments") == std::string::npos);
+}
