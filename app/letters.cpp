@@ -103,6 +103,7 @@ struct State {
   std::map<std::string, Pose> poses;
   src2d::CrawlWave wave;
   double steer_gain = 0, max_steer = 0, arrive = 0, blend = 0, max_crawl = 0, alpha_floor = 0;
+  double pose_tolerance = 0; // [body widths]
   double lookahead = 0.2;
   double width = 0;
   long last_step = -1;
@@ -217,9 +218,31 @@ json pose_json(const Pose& p) {
 
 std::string report(const Simulation<2>& sim, State& st) {
   update_distances(sim, st);
-  json out = json::array();
+  json out = json::array(), warnings = json::array();
   for (const auto& s : st.snakes) {
     const Pose& pose = st.poses.at(s.letter);
+    // A controller that did not converge, or a snake that never reached its place, is a
+    // doubtful answer: say so (console and report.json's warnings).
+    if (!pose.result.converged) {
+      std::ostringstream w;
+      w << std::setprecision(3) << "letters: the pose controller of " << s.letter
+        << " stopped after " << pose.result.iterations << " equilibria at " << pose.result.rms
+        << " body widths RMS, above its tolerance /letters/pose_tolerance = " << st.pose_tolerance;
+      warnings.push_back(w.str());
+    }
+    if (s.phase == 1 && s.t_curl >= st.max_crawl) {
+      std::ostringstream w;
+      w << std::setprecision(3) << "letters: snake " << s.letter
+        << " did not reach its place within /letters/max_crawl = " << st.max_crawl << " s ("
+        << (s.place - s.com_at_curl).norm() << " m short) and curled there";
+      warnings.push_back(w.str());
+    } else if (s.phase == 0) {
+      std::ostringstream w;
+      w << std::setprecision(3) << "letters: snake " << s.letter
+        << " was still crawling when the run ended (t = " << sim.time() << " s, "
+        << (s.place - s.com_last).norm() << " m from its place): no letter formed";
+      warnings.push_back(w.str());
+    }
     // The dynamic pose against the glyph, as the controller measures it: the target scaled to
     // the simulated centreline's length and rigidly aligned onto it.
     const Eigen::Matrix2Xd c = centreline(sim, s);
@@ -250,13 +273,14 @@ std::string report(const Simulation<2>& sim, State& st) {
               {"min_distance_to_other_snakes", s.min_distance}};
     out.push_back(j);
   }
-  return json{{"snakes", out},
-              {"wave",
-               {{"frequency", st.wave.frequency},
-                {"amplitude", st.wave.amplitude},
-                {"wavelength", st.wave.wavelength},
-                {"wave_speed", st.wave.speed()}}}}
-      .dump();
+  json r = json{{"snakes", out},
+                {"wave",
+                 {{"frequency", st.wave.frequency},
+                  {"amplitude", st.wave.amplitude},
+                  {"wavelength", st.wave.wavelength},
+                  {"wave_speed", st.wave.speed()}}}};
+  if (!warnings.empty()) r["warnings"] = warnings;
+  return r.dump();
 }
 
 } // namespace
@@ -298,6 +322,7 @@ LettersSetup build_letters(const json& scene, const std::string& file, const Mat
   const auto glyphs = read_glyphs(glyph_file);
   src2d::PoseOptions po;
   po.tolerance = L["pose_tolerance"], po.max_iterations = L["pose_iterations"];
+  st->pose_tolerance = po.tolerance;
   po.alpha_min = alpha_min;
   std::unique_ptr<src2d::PoseController> controller;
   try {

@@ -31,6 +31,13 @@ void write_atomically(const std::string& path, const std::string& text) {
 
 namespace {
 
+/// 3 significant digits, for messages.
+std::string short_number(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.3g", v);
+  return b;
+}
+
 template <class M> json columns(const M& X) {
   json a = json::array();
   for (Eigen::Index j = 0; j < X.cols(); ++j) {
@@ -208,7 +215,14 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
   const auto t0 = Clock::now();
   auto last_print = t0;
   long unconverged = 0; // static steps whose Newton solve stopped at its iteration cap
-  double control_s = 0; // in the scene's controller (letters' poses, joint targets)
+  // Implicit steps that iterate Newton to a tolerance (more than one iteration, or the line
+  // search) and stopped at integrator/newton_iterations without reaching it. (One iteration is
+  // the linearised step by design: no tolerance to miss.)
+  const bool newton = scene.spec.integrator == Integrator::ImplicitEuler &&
+                      (scene.spec.newton_iterations > 1 || scene.spec.newton_line_search);
+  long unconverged_newton = 0;
+  double worst_newton = 0; // the largest relative residual they stopped at
+  double control_s = 0;    // in the scene's controller (letters' poses, joint targets)
   try {
     for (long i = 0; i < steps && failure.empty(); ++i) {
       if (scene.control) {
@@ -218,6 +232,8 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
       }
       sim.step();
       if (scene.spec.integrator == Integrator::Static && !sim.last_solve().converged) ++unconverged;
+      if (newton && !sim.last_solve().converged)
+        ++unconverged_newton, worst_newton = std::max(worst_newton, sim.last_solve().residual);
       if (every > 0 && (i + 1) % every == 0) record();
       renderer.observe(sim);
       if (progress) {
@@ -301,6 +317,14 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
     warnings.push_back(std::to_string(unconverged) + " static step(s) stopped at " +
                        std::to_string(scene.spec.static_iterations) +
                        " Newton iterations (integrator/static_iterations) before converging");
+  if (unconverged_newton > 0)
+    warnings.push_back(std::to_string(unconverged_newton) + " of " + std::to_string(sim.steps()) +
+                       " implicit step(s) stopped at " +
+                       std::to_string(scene.spec.newton_iterations) +
+                       " Newton iterations (integrator/newton_iterations) above the tolerance "
+                       "integrator/newton_tolerance = " +
+                       short_number(scene.spec.newton_tolerance) + " (relative residual up to " +
+                       short_number(worst_newton) + ")");
   // (A failed run says one line, its failure; the warnings are in its report.)
   if (failure.empty())
     for (const auto& w : warnings)

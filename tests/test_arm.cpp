@@ -119,7 +119,7 @@ TEST_CASE("arm mesh: about 7000 good tets, the same on every run, and Gmsh's fil
   fs::remove_all(dir);
 }
 
-TEST_CASE("tet quality: the regular tet's angles and radius ratio; a sliver is rejected") {
+TEST_CASE("tet quality: the regular tet's angles and radius ratio, a sliver is rejected") {
   src3d::TetMesh t;
   t.X.resize(3, 5);
   t.X << 1, 1, -1, -1, 0, //

@@ -202,7 +202,7 @@ TEST_CASE("factor reuse of a linear material equals re-factorising every step") 
   CHECK(listed);
 }
 
-TEST_CASE("an inactive spline that is off exerts no force; a spring one resists stretching") {
+TEST_CASE("an inactive spline that is off exerts no force, a spring one resists stretching") {
   const auto mesh = test::bar<2>(1, 0.1, 0.1, 30, 3);
   for (bool implicit : {false, true}) {
     INFO("implicit splines: " << implicit);

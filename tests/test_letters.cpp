@@ -76,7 +76,7 @@ TEST_CASE("a letters scene builds one body and two side splines per snake") {
   CHECK(bool(sc.report));
 }
 
-TEST_CASE("a scene without rigid bodies never creates a Box2D world; one with them creates one") {
+TEST_CASE("a scene without rigid bodies never creates a Box2D world, one with them creates one") {
   const long before = src2d::box2d_worlds_created();
   {
     json j = one_snake();

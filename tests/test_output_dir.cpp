@@ -135,7 +135,7 @@ TEST_CASE("actspline run: a file that cannot be written exits 1 naming it, one l
                   0) == 0);
 }
 
-TEST_CASE("actspline run: report and state carry one run id; no state is left from another run") {
+TEST_CASE("actspline run: report and state carry one run id, no state is left from another run") {
   const fs::path d = fresh("pair");
   std::string err;
   REQUIRE(run_cli(d, "--steps 20 --set /outputs='{\"state\":true}'", err) == 0);

@@ -391,6 +391,60 @@ TEST_CASE("step counts in checked arithmetic: no run of 0 steps or without end f
                      "larger dt or a shorter time)\n");
 }
 
+TEST_CASE("an implicit Newton solve capped before its tolerance is a warning, one that reaches "
+          "it is not") {
+  // The co-rotational tangent is the warped stiffness, not the exact one (issue 15): Newton
+  // converges linearly, and 2 iterations cannot reach 1e-14. The linear model's matrix is its
+  // exact Jacobian: 4 iterations reach 1e-9.
+  auto newton_run = [&](const char* model, int iterations, double tol) {
+    json j = bar();
+    j["material"]["model"] = model;
+    j["integrator"]["newton_iterations"] = iterations;
+    j["integrator"]["newton_tolerance"] = tol;
+    const std::string f = write(std::string("newton_") + model + ".json", j.dump());
+    const fs::path out = temp_dir() / (std::string("newton_") + model);
+    const Result r = run_cli("run " + f + " --out " + out.string());
+    CHECK(r.status == 0);
+    return json::parse(slurp(out / "report.json"))["warnings"];
+  };
+  const json capped = newton_run("corotational", 2, 1e-14);
+  REQUIRE(capped.size() == 1);
+  const std::string w = capped[0];
+  CHECK(w.rfind("10 of 10 implicit step(s) stopped at 2 Newton iterations "
+                "(integrator/newton_iterations) above the tolerance integrator/newton_tolerance "
+                "= 1e-14 (relative residual up to ",
+                0) == 0);
+  CHECK(newton_run("linear", 4, 1e-9) == json::array());
+}
+
+TEST_CASE("letters: a pose controller that stops above its tolerance and a snake cut short are "
+          "warnings") {
+  // Lesson 03 for 50 steps (0.2 s), with a pose tolerance no 2 equilibria reach.
+  const std::string scene = std::string(ACTSPLINE_SOURCE_DIR) + "/lessons/03-sca-snakes/sca.json";
+  const fs::path out = temp_dir() / "letters_warn";
+  const Result r = run_cli("run " + scene + " --steps 50 --set /letters/pose_tolerance=0.001 " +
+                           "--set /letters/pose_iterations=2 --out " + out.string());
+  CHECK(r.status == 0);
+  const json rep = json::parse(slurp(out / "report.json"));
+  int pose = 0, crawling = 0;
+  for (const auto& w : rep["warnings"]) {
+    const std::string s = w;
+    CAPTURE(s);
+    if (s.find("letters: the pose controller of ") == 0) {
+      ++pose;
+      CHECK(s.find(" stopped after 2 equilibria at ") != std::string::npos);
+      CHECK(s.find("above its tolerance /letters/pose_tolerance = 0.001") != std::string::npos);
+    }
+    if (s.find(" was still crawling when the run ended (t = 0.2 s, ") != std::string::npos)
+      ++crawling;
+  }
+  CHECK(pose == 3); // S, C and A
+  CHECK(crawling == 3);
+  CHECK(run_cli("run " + scene + " --steps 50 --strict --set /letters/pose_iterations=2 --out " +
+                out.string())
+            .status == 4);
+}
+
 TEST_CASE("a doubtful answer is a warning on the console and in the report") {
   // (1) A spline whose radius catches too few vertices falls back to barycentric transfer; (2) a
   // static solve capped at 1 Newton step on a nonlinear problem stops before converging.

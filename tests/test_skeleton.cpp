@@ -155,7 +155,7 @@ TEST_CASE_TEMPLATE("a bone has the mass and inertia of its volume", T, D2, D3) {
 }
 
 TEST_CASE_TEMPLATE(
-    "the bone rows of P are the derivative of the joints' motion; P^T is its adjoint", T, D2, D3) {
+    "the bone rows of P are the derivative of the joints' motion, P^T is its adjoint", T, D2, D3) {
   constexpr int D = T::value;
   const auto mesh = limb_mesh<D>();
   const Elasticity<D> el(*mesh, Material{});

@@ -182,7 +182,7 @@ TEST_CASE("a FIFO, device or directory given as a scene or mesh is refused at on
   std::filesystem::remove_all(dir);
 }
 
-TEST_CASE("a byte-order mark does not hide a duplicate key or an overflow; parse messages keep "
+TEST_CASE("a byte-order mark does not hide a duplicate key or an overflow, parse messages keep "
           "their description") {
   CHECK(error_of("\xEF\xBB\xBF{\"a\": 1, \"a\": 2}").find("duplicate key \"a\"") !=
         std::string::npos);
