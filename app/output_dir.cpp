@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <mutex>
 #include <regex>
 
 #include <fcntl.h>
@@ -17,13 +18,20 @@ namespace actspline::app {
 namespace fs = std::filesystem;
 
 bool is_temporary_name(const std::string& name) {
-  static const std::regex re(R"(^\..*\.actspline-tmp[0-9]+(\.[A-Za-z0-9]+)?$)");
+  static const std::regex re(R"(^\..*\.actspline-tmp[0-9]+(-[0-9]+)?(\.[A-Za-z0-9]+)?$)");
   return std::regex_match(name, re);
 }
 
 std::vector<std::string>& written_files() {
   static std::vector<std::string> files;
   return files;
+}
+
+void record_written(const std::string& path) {
+  // Runs of a sweep write from several threads.
+  static std::mutex m;
+  const std::lock_guard<std::mutex> lock(m);
+  written_files().push_back(path);
 }
 
 OutputDir::OutputDir(const std::string& dir, bool for_run) : dir_(dir) {

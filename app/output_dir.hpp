@@ -46,5 +46,7 @@ bool is_temporary_name(const std::string& name);
 
 /// The files this process has written (renamed into place) so far, in order.
 std::vector<std::string>& written_files();
+/// Appends to written_files(), from any thread.
+void record_written(const std::string& path);
 
 } // namespace actspline::app

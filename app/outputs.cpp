@@ -9,6 +9,7 @@
 #include "render/stages.hpp"
 #include "render/stages3d.hpp"
 
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -130,8 +131,11 @@ void write_file_atomically(const std::string& path,
   std::error_code ec;
   if (p.has_parent_path() && (fs::create_directories(p.parent_path(), ec), ec))
     throw OutputError(path + ": cannot create its directory (" + ec.message() + ")");
-  const fs::path tmp = p.parent_path() / ("." + p.stem().string() + ".actspline-tmp" +
-                                          std::to_string(::getpid()) + p.extension().string());
+  // The pid and a counter: unique across processes and across the threads of one (a sweep).
+  static std::atomic<long> serial{0};
+  const fs::path tmp =
+      p.parent_path() / ("." + p.stem().string() + ".actspline-tmp" + std::to_string(::getpid()) +
+                         "-" + std::to_string(++serial) + p.extension().string());
   auto fail = [&](const std::string& why) {
     fs::remove(tmp, ec);
     throw OutputError(path + ": cannot write the file (" + why + ")");
@@ -149,7 +153,7 @@ void write_file_atomically(const std::string& path,
   if (!fs::exists(tmp, ec)) fail("nothing was written");
   fs::rename(tmp, p, ec);
   if (ec) fail(ec.message());
-  written_files().push_back(path);
+  record_written(path);
 }
 
 std::string base64(const std::string& in) {

@@ -328,12 +328,18 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
   // (A failed run says one line, its failure; the warnings are in its report.)
   if (failure.empty())
     for (const auto& w : warnings)
-      std::fprintf(stderr, "actspline: warning: %s: %s\n", file.c_str(),
+      std::fprintf(stderr, "actspline: warning: %s: %s\n",
+                   (opt.console_name.empty() ? file : opt.console_name).c_str(),
                    w.get<std::string>().c_str());
   report["warnings"] = warnings;
   renderer.finish(sim, report, skipped);
   report["skipped"] = skipped;
   report["metrics"] = final_metrics;
+  if constexpr (D == 2) {
+    if (opt.final_snapshot2) opt.final_snapshot2(snapshot(sim, scene.name));
+  } else {
+    if (opt.final_snapshot3) opt.final_snapshot3(snapshot(sim, scene.name));
+  }
   if (every > 0) report["series"] = series;
   report["status"] = failure.empty() ? "ok" : "failed";
   if (!failure.empty()) report["error"] = failure;

@@ -4,16 +4,24 @@
 #include "app/output_spec.hpp"
 #include "app/schema.hpp"
 
+#include "core/snapshot.hpp"
+
+#include <functional>
 #include <string>
 #include <vector>
 
 namespace actspline::app {
 
 struct RunOptions {
-  std::string out_dir;   ///< where report.json and state.json go
-  long steps = -1;       ///< overrides the scene's duration / dt when >= 0
-  bool progress = false; ///< progress line on stderr
-  std::string run_id;    ///< written into report.json and state.json (OutputDir::run_id)
+  /// Called with the final state's snapshot, before the report is written (a sweep's contact
+  /// sheet).
+  std::function<void(const Snapshot<2>&)> final_snapshot2;
+  std::function<void(const Snapshot<3>&)> final_snapshot3;
+  std::string console_name; ///< how warnings name the run on the console ("": the file)
+  std::string out_dir;      ///< where report.json and state.json go
+  long steps = -1;          ///< overrides the scene's duration / dt when >= 0
+  bool progress = false;    ///< progress line on stderr
+  std::string run_id;       ///< written into report.json and state.json (OutputDir::run_id)
   std::vector<std::string> removed_temporaries; ///< reported (OutputDir::removed)
 };
 

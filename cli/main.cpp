@@ -15,6 +15,7 @@
 #include "app/run.hpp"
 #include "app/scene_io.hpp"
 #include "app/scene_schema.hpp"
+#include "app/sweep.hpp"
 #include "bench/bench.hpp"
 #include "cli/options.hpp"
 
@@ -146,6 +147,66 @@ int figure_command(SceneArgs& a, const FigureArgs& f) {
   return 0;
 }
 
+struct SweepArgs {
+  std::vector<std::string> vary;
+  std::string metric, jobs;
+  long steps = -1;
+  bool strict = false, dry_run = false;
+};
+
+int sweep_command(SceneArgs& a, const SweepArgs& w) {
+  using namespace actspline::app;
+  SweepOptions o;
+  // A sweep file (saved demos) or a scene with --vary.
+  if (is_sweep_file(read_json(a.scene_file))) {
+    o = read_sweep_file(a.scene_file);
+    o.sets.insert(o.sets.end(), a.sets.begin(), a.sets.end());
+  } else {
+    o.scene_file = a.scene_file;
+    o.sets = a.sets;
+  }
+  for (const auto& v : w.vary) {
+    try {
+      o.vary.push_back(parse_vary(v));
+    } catch (const std::invalid_argument& e) {
+      throw Usage(e.what());
+    }
+  }
+  if (o.vary.empty()) throw Usage("sweep needs --vary /json/pointer=v1,v2,... (or a sweep file)");
+  if (!w.metric.empty()) o.metric = w.metric;
+  if (!w.jobs.empty()) o.jobs = std::stoi(w.jobs);
+  if (w.steps >= 0) o.steps = w.steps;
+  if (!a.threads.empty()) o.sets.push_back("/integrator/threads=" + a.threads);
+  if (!a.max_memory.empty()) o.max_memory = parse_memory_size(a.max_memory);
+  std::string stem = std::filesystem::path(a.scene_file).stem().string(); // kappa.sweep.json
+  if (stem.size() > 6 && stem.substr(stem.size() - 6) == ".sweep") stem.resize(stem.size() - 6);
+  o.out_dir = !a.out_dir.empty() ? a.out_dir : cat("out/", stem, "-sweep");
+  o.progress = true;
+  o.dry_run = w.dry_run;
+  if (o.dry_run) {
+    const json list = sweep(o);
+    for (const auto& r : list["runs"]) std::printf("%s\n", r["command"].get<std::string>().c_str());
+    return 0;
+  }
+  json out;
+  try {
+    out = sweep(o);
+  } catch (const std::invalid_argument& e) {
+    throw Usage(e.what());
+  }
+  std::printf("sweep: %zu run(s) in %.2f s; wrote %s/sweep.json, sweep.csv", out["runs"].size(),
+              out["wall_time_s"].get<double>(), o.out_dir.c_str());
+  for (const auto& f : out["written"])
+    if (f != "sweep.csv") std::printf(", %s", f.get<std::string>().c_str());
+  std::printf("\n");
+  if (w.strict && !out["warnings"].empty()) {
+    std::fprintf(stderr, "actspline: --strict: %zu warning(s); exit status 4\n",
+                 out["warnings"].size());
+    return 4;
+  }
+  return 0;
+}
+
 int bench_command(actspline::bench::Options opt, const std::vector<std::string>& only, bool list) {
   if (list) {
     for (const auto& s : actspline::bench::suites())
@@ -213,6 +274,43 @@ int main_checked(int argc, char** argv) {
       ->type_name("X,Y,Z,NX,NY,NZ")
       ->check(actspline::cli::section_check());
 
+  SweepArgs sw;
+  auto* sweep = app.add_subcommand(
+      "sweep", "runs a scene once per value of one or more parameters; a table, charts and a "
+               "contact sheet");
+  add_scene_options(*sweep, scene, "the output directory (default out/<scene name>-sweep)");
+  sweep->get_option("SCENE")->description(
+      "the scene file (JSON), or a sweep file: {\"scene\": ..., \"vary\": [{\"pointer\": ..., "
+      "\"values\": [...]}], \"set\", \"metric\", \"steps\", \"jobs\"}");
+  sweep
+      ->add_option("--vary", sw.vary,
+                   "one varied parameter and its values (repeatable: every combination runs), "
+                   "e.g. --vary /splines/0/kappa=250,1000,4000")
+      ->type_name("/json/pointer=v1,v2,...");
+  sweep
+      ->add_option("--metric", sw.metric,
+                   "a JSON pointer into each run's report.json, charted against the first "
+                   "varied parameter and over time (default /metrics/splines/0/strain)")
+      ->type_name("/pointer");
+  sweep->add_option("--jobs", sw.jobs, "runs at once (default: the hardware threads)")
+      ->type_name("N")
+      ->check(actspline::cli::whole_number(1, 256));
+  sweep->add_option("--steps", sw.steps, "replaces duration / dt in every run (0 to 1000000000)")
+      ->check(actspline::cli::whole_number(0, actspline::app::kMaxSteps));
+  sweep->add_flag("--dry-run", sw.dry_run,
+                  "validates every run and prints the command that makes each; runs nothing");
+  sweep->add_flag("--strict", sw.strict,
+                  "a sweep with warnings (failed runs, runs with warnings) exits with status 4");
+  sweep->footer(
+      "Each run goes to DIR/runs/NN/ (report.json, state.json) as `actspline run` would write\n"
+      "it (no figure outputs), validated before any runs. DIR/sweep.csv and sweep.json list per\n"
+      "run its values, status, warnings, the metric, key metrics and the command that reproduces\n"
+      "it; DIR/metric.png charts the metric against the first varied parameter (one line per\n"
+      "combination of the others), DIR/metric_over_time.png over time, and\n"
+      "DIR/contact_sheet.png shows every run's final state (stage d; one box, one energy\n"
+      "scale), captioned by its values.\n\n" +
+      std::string(kExitStatus));
+
   actspline::bench::Options bopt;
   bopt.source_dir = ACTSPLINE_SOURCE_DIR;
   bopt.progress = true;
@@ -264,6 +362,7 @@ int main_checked(int argc, char** argv) {
   }
   if (run->parsed()) return run_command(scene, steps, strict);
   if (figure->parsed()) return figure_command(scene, fig);
+  if (sweep->parsed()) return sweep_command(scene, sw);
   if (bench->parsed()) return bench_command(bopt, only, list);
   if (params->parsed()) {
     std::cout << actspline::app::document(actspline::app::scene_schema());

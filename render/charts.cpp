@@ -102,8 +102,16 @@ void render_chart(const std::vector<Line>& lines, const ChartOptions& o, const s
   // Room below the plot for the x label and the legend's rows (at most three entries a row,
   // two when there are four), so that a second row does not cover the x label.
   int n_labels = 0;
-  for (const auto& l : lines) n_labels += l.label.empty() ? 0 : 1;
-  const int legend_cols = n_labels <= 3 ? std::max(n_labels, 1) : n_labels == 4 ? 2 : 3;
+  size_t longest = 0;
+  for (const auto& l : lines)
+    if (!l.label.empty()) ++n_labels, longest = std::max(longest, l.label.size());
+  // ... and fewer a row when the labels are long: a row holds about 72 characters at 900 px,
+  // each entry its label and about 8 for the line sample (PLplot centres the legend and would
+  // clip it on both sides).
+  const int fit = std::max(1, int(72.0 * o.width / 900 / double(longest + 8)));
+  const int legend_cols = std::min(fit, n_labels <= 3   ? std::max(n_labels, 1)
+                                        : n_labels == 4 ? 2
+                                                        : 3);
   const int legend_rows = (n_labels + legend_cols - 1) / legend_cols;
   const double extra = 0.07 * std::max(0, legend_rows - 1);
   plvpor(0.11, 0.97, 0.28 + extra, 0.91);

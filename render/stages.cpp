@@ -712,7 +712,7 @@ void render_timelapse(const std::vector<Snapshot2>& moments, Stage stage, const 
 namespace actspline::render {
 
 void render_moments(const std::vector<Snapshot2>& moments, const FigureOptions& opt,
-                    const std::string& path) {
+                    const std::string& path, const SheetText& text) {
   if (moments.empty()) throw std::runtime_error(path + ": Figure 1 needs at least one moment");
   const int n = int(moments.size());
   // One box and one energy scale for every panel.
@@ -743,13 +743,19 @@ void render_moments(const std::vector<Snapshot2>& moments, const FigureOptions& 
   c.rect(0, 0, W, H);
   c.fill(hex(0xFFFFFF), 1.0);
   const std::string t =
-      "Figure 1: " +
-      (moments.front().scene.empty() ? std::string("scene") : moments.front().scene) + ", " +
-      std::to_string(n) + " moments of one run (one box, one energy scale)";
+      !text.title.empty()
+          ? text.title
+          : "Figure 1: " +
+                (moments.front().scene.empty() ? std::string("scene") : moments.front().scene) +
+                ", " + std::to_string(n) + " moments of one run (one box, one energy scale)";
   c.text(12 * u, 27 * u, t, 19 * u, 0.0, true);
   for (int k = 0; k < n; ++k) {
     const Rect r{(k % cols) * pw, top + (k / cols) * ph, pw, ph};
     draw_panel(c, moments[k], Stage::Update, r, world, o);
+    if (size_t(k) < text.captions.size()) {
+      const PanelMetrics pm = metrics(r.w);
+      c.text(r.x + pm.pad, r.y + 40 * pm.u, text.captions[size_t(k)], 13 * pm.u, 0.0, true);
+    }
     if (k % cols > 0) {
       c.move_to(r.x, r.y + 6 * u);
       c.line_to(r.x, r.y + r.h - 6 * u);

@@ -105,8 +105,15 @@ void render_timelapse(const std::vector<Snapshot2>& moments, Stage stage, const 
 /// Figure 1 of a 2D run (the paper's Figure 1 shows two moments of one run): stage d panels side
 /// by side (at most four in a row; one under the other for wide bodies), one box and one energy
 /// scale for all.
+/// `text` replaces Figure 1's titles: a sweep's contact sheet (app/sweep.cpp) is the same grid,
+/// one run per panel, captioned by its parameter values.
+struct SheetText {
+  std::string title; ///< "": "Figure 1: <scene>, n moments of one run ..."
+  /// One per panel (2D: under the panel's title; 3D: instead of its time); empty: none.
+  std::vector<std::string> captions;
+};
 void render_moments(const std::vector<Snapshot2>& moments, const FigureOptions& opt,
-                    const std::string& path);
+                    const std::string& path, const SheetText& text = {});
 
 /// How many Cairo surfaces render/ has created in this process (figures, time-lapses, charts):
 /// lets a test see that a run without outputs never drew.

@@ -1181,7 +1181,8 @@ void render_timelapse(const std::vector<Snapshot<3>>& moments, Stage stage,
   const int n = int(moments.size());
   FigureOptions o = opt;
   if (!o.world3.valid())
-    for (const auto& m : moments) o.world3.add(world_fit(m, first.boundary));
+    for (const auto& m : moments)
+      o.world3.add(world_fit(m, m.boundary.empty() ? first.boundary : m.boundary));
   const Surface S = make_surface(first.boundary, first.T);
   const int W = std::max(o.width, 64);
   const Metrics3 m = metrics3(W);
@@ -1271,13 +1272,14 @@ void render_timelapse(const std::vector<Snapshot<3>>& moments, Stage stage,
 // ---- Figure 1 ---------------------------------------------------------------------------------
 
 void render_moments(const std::vector<Snapshot<3>>& moments, const FigureOptions& opt,
-                    const std::string& path) {
+                    const std::string& path, const SheetText& text) {
   if (moments.empty()) throw std::runtime_error(path + ": Figure 1 needs at least one moment");
   const Snap3& first = moments.front();
   const int n = int(moments.size());
   FigureOptions o = opt;
   if (!o.world3.valid())
-    for (const auto& m : moments) o.world3.add(world_fit(m, first.boundary));
+    for (const auto& m : moments)
+      o.world3.add(world_fit(m, m.boundary.empty() ? first.boundary : m.boundary));
   const Look look = o.look == Look::Auto ? Look::SeeThrough : o.look;
   const Surface S = make_surface(first.boundary, first.T);
   const int W = std::max(o.width, 64);
@@ -1320,19 +1322,28 @@ void render_moments(const std::vector<Snapshot<3>>& moments, const FigureOptions
   c.rect(0, 0, W, H);
   c.fill(hex(0xFFFFFF), 1.0);
   c.text(12 * u, 27 * u,
-         "Figure 1: " + (first.scene.empty() ? std::string("scene") : first.scene) + ", " +
-             std::to_string(n) + " moments of one run",
+         !text.title.empty()
+             ? text.title
+             : "Figure 1: " + (first.scene.empty() ? std::string("scene") : first.scene) + ", " +
+                   std::to_string(n) + " moments of one run",
          19 * u, 0.0, true);
   for (int k = 0; k < n; ++k) {
     const Snap3& s = moments[k];
     const Rect r{(k % cols) * pw, header + (k / cols) * ph, pw, ph};
-    c.text(r.x + r.w / 2, r.y + 18 * pm.u, "t = " + fmt("%.3f s", s.time), 14 * pm.u, 0.5, true);
+    const std::string when = "t = " + fmt("%.3f s", s.time);
+    c.text(r.x + r.w / 2, r.y + 18 * pm.u,
+           size_t(k) < text.captions.size() ? text.captions[size_t(k)] : when, 14 * pm.u, 0.5,
+           true);
     const Rect pr{r.x + pm.pad, r.y + caption, r.w - 2 * pm.pad, r.h - caption};
     const Projector Pj = fit_camera(o.camera, o.world3, pr.x, pr.y, pr.w, pr.h, pm.margin);
     c.save_clip(r.x, r.y + caption, r.w, r.h - caption);
-    Snap3 view = s; // bones and splines of this moment over the first's topology
-    view.T = first.T, view.boundary = first.boundary;
-    BodyPainter bp(c, Pj, S, s.x, pm.u, o.feature_angle);
+    // Moments of one run share the first's topology (later snapshots may carry none); runs of
+    // a sweep may differ in their mesh: each then brings its own.
+    const bool own = s.T.cols() > 0 && s.T.cols() != first.T.cols();
+    const Surface own_surface = own ? make_surface(s.boundary, s.T) : Surface{};
+    Snap3 view = s; // bones and splines of this moment over its topology
+    if (!own) view.T = first.T, view.boundary = first.boundary;
+    BodyPainter bp(c, Pj, own ? own_surface : S, s.x, pm.u, o.feature_angle);
     BodyStyle st;
     st.colour = [](int) { return hex(kSkinColour); };
     st.shade = 0.85;

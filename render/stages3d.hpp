@@ -48,7 +48,7 @@ void render_timelapse(const std::vector<Snapshot<3>>& moments, Stage stage,
 /// splines coloured by alpha, bones where the snapshot has them. Topology comes from
 /// moments.front().
 void render_moments(const std::vector<Snapshot<3>>& moments, const FigureOptions& opt,
-                    const std::string& path);
+                    const std::string& path, const SheetText& text = {});
 
 /// The colours the 3D figures use for the body and bones (0xRRGGBB).
 inline constexpr unsigned kBodyColour = 0xC4D3E0; ///< see-through surface (light steel blue)

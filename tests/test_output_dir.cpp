@@ -56,6 +56,7 @@ TEST_CASE("temporary names are those write_file_atomically makes") {
   CHECK(is_temporary_name(".report.actspline-tmp1234.json"));
   CHECK(is_temporary_name(".bar-a-t0.100s.actspline-tmp99.png"));
   CHECK(is_temporary_name(".flipbook.actspline-tmp7.html"));
+  CHECK(is_temporary_name(".report.actspline-tmp1234-17.json")); // pid-serial (threads)
   CHECK_FALSE(is_temporary_name("report.json"));
   CHECK_FALSE(is_temporary_name(".report.json"));
   CHECK_FALSE(is_temporary_name(".notes.tmp1"));                 // a user's file

@@ -3,6 +3,7 @@
 #include "app/resources.hpp"
 #include "app/run.hpp"
 #include "app/scene_io.hpp"
+#include "app/sweep.hpp"
 
 #include <doctest/doctest.h>
 
@@ -508,6 +509,12 @@ TEST_CASE("every lesson scene is valid") {
     const json j = read_json(e.path().string());
     if (j.contains("glyphs")) continue; // letter data (app/glyphs), not a scene
     CAPTURE(e.path().string());
+    if (is_sweep_file(j)) { // a saved sweep: every one of its runs is a valid scene
+      SweepOptions o = read_sweep_file(e.path().string());
+      o.dry_run = true;
+      CHECK_NOTHROW(sweep(o));
+      continue;
+    }
     CHECK(error_of(j, e.path().string()) == "");
     ++scenes;
   }
