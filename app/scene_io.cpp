@@ -3,6 +3,7 @@
 #include "core/text.hpp"
 
 #include "app/letters.hpp"
+#include "app/resources.hpp"
 #include "app/scene_schema.hpp"
 #include "core/gmsh.hpp"
 #include "src2d/generators.hpp"
@@ -43,6 +44,16 @@ json read_json(const std::string& path) {
   std::stringstream ss;
   ss << in.rdbuf();
   return parse_json_strictly(ss.str(), path);
+}
+
+json load_scene(const std::string& file, const std::vector<std::string>& sets,
+                std::uint64_t max_memory, int& dim) {
+  json j = read_json(file);
+  apply_overrides(j, sets, file);
+  dim = resolve(j, file);
+  check_resources(estimate_resources(j, dim, file),
+                  max_memory > 0 ? max_memory : default_memory_limit(), file);
+  return j;
 }
 
 void apply_overrides(json& scene, const std::vector<std::string>& sets, const std::string& file) {

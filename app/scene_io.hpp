@@ -4,6 +4,7 @@
 #include "app/output_spec.hpp"
 #include "app/schema.hpp"
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -17,6 +18,12 @@ void apply_overrides(json& scene, const std::vector<std::string>& sets, const st
 
 /// Validates the scene against scene_schema() and fills every default. Returns the dimension.
 int resolve(json& scene, const std::string& file);
+
+/// What every command does first: the scene file read strictly, its --set overrides applied,
+/// validated with every default filled in (returns its dimension in `dim`), and refused before
+/// anything is built when its estimated memory exceeds `max_memory` (0: half the machine's).
+json load_scene(const std::string& file, const std::vector<std::string>& sets,
+                std::uint64_t max_memory, int& dim);
 
 /// Builds the mesh, splines, pins and loads of a resolved scene. Throws SceneError with the
 /// JSON pointer of the offending field (a spline outside the mesh, an inverted element, ...).

@@ -16,6 +16,7 @@
 #include "app/scene_io.hpp"
 #include "app/scene_schema.hpp"
 #include "app/sweep.hpp"
+#include "app/watch.hpp"
 #include "bench/bench.hpp"
 #include "cli/options.hpp"
 
@@ -69,13 +70,8 @@ actspline::app::json load_scene(SceneArgs& a, int& dim) {
     a.out_dir = cat("out/", std::filesystem::path(a.scene_file).stem().string());
   std::vector<std::string> sets = a.sets;
   if (!a.threads.empty()) sets.push_back("/integrator/threads=" + a.threads); // validated
-  json j = read_json(a.scene_file);
-  apply_overrides(j, sets, a.scene_file);
-  dim = resolve(j, a.scene_file);
-  const std::uint64_t limit =
-      a.max_memory.empty() ? default_memory_limit() : parse_memory_size(a.max_memory);
-  check_resources(estimate_resources(j, dim, a.scene_file), limit, a.scene_file);
-  return j;
+  return actspline::app::load_scene(
+      a.scene_file, sets, a.max_memory.empty() ? 0 : parse_memory_size(a.max_memory), dim);
 }
 
 int run_command(SceneArgs& a, long steps, bool strict) {
@@ -311,6 +307,27 @@ int main_checked(int argc, char** argv) {
       "scale), captioned by its values.\n\n" +
       std::string(kExitStatus));
 
+  actspline::app::WatchOptions wo;
+  auto* watch = app.add_subcommand(
+      "watch", "runs a scene again whenever its file is saved; DIR/watch.html shows the result");
+  add_scene_options(*watch, scene, "the output directory (default out/<scene name>)");
+  watch->add_option("--steps", wo.steps, "replaces duration / dt (0 to 1000000000)")
+      ->check(actspline::cli::whole_number(0, actspline::app::kMaxSteps));
+  watch->add_option("--poll", wo.poll_s, "how often the file is checked [s]")
+      ->check(CLI::Range(0.01, 10.0))
+      ->capture_default_str();
+  watch->add_option("--max-runs", wo.max_runs, "stop after N runs (default: until Ctrl-C)")
+      ->type_name("N")
+      ->check(actspline::cli::whole_number(1, 1000000));
+  watch->footer(
+      "Open DIR/watch.html in a browser: it reloads itself every second and shows the status\n"
+      "of the last run, its summary, and every figure, time-lapse and chart the scene draws\n"
+      "(a four-panel figure at the end when it asks for none). Edit the scene and save: it runs\n"
+      "again. A bad edit shows its one-line error on the page and keeps the last good result.\n"
+      "The runs go to DIR/run-a and DIR/run-b in turn (never over the last good one);\n"
+      "DIR/watch.json says what the page says, for scripts.\n\n" +
+      std::string(kExitStatus));
+
   actspline::bench::Options bopt;
   bopt.source_dir = ACTSPLINE_SOURCE_DIR;
   bopt.progress = true;
@@ -363,6 +380,20 @@ int main_checked(int argc, char** argv) {
   if (run->parsed()) return run_command(scene, steps, strict);
   if (figure->parsed()) return figure_command(scene, fig);
   if (sweep->parsed()) return sweep_command(scene, sw);
+  if (watch->parsed()) {
+    wo.scene_file = scene.scene_file;
+    wo.sets = scene.sets;
+    if (!scene.threads.empty()) wo.sets.push_back("/integrator/threads=" + scene.threads);
+    if (!scene.max_memory.empty())
+      wo.max_memory = actspline::app::parse_memory_size(scene.max_memory);
+    wo.out_dir = !scene.out_dir.empty()
+                     ? scene.out_dir
+                     : cat("out/", std::filesystem::path(scene.scene_file).stem().string());
+    std::printf("watch: %s -> %s/watch.html (Ctrl-C stops)\n", wo.scene_file.c_str(),
+                wo.out_dir.c_str());
+    actspline::app::watch(wo);
+    return 0;
+  }
   if (bench->parsed()) return bench_command(bopt, only, list);
   if (params->parsed()) {
     std::cout << actspline::app::document(actspline::app::scene_schema());

@@ -508,6 +508,7 @@ TEST_CASE("every lesson scene is valid") {
     if (e.path().extension() != ".json") continue;
     const json j = read_json(e.path().string());
     if (j.contains("glyphs")) continue; // letter data (app/glyphs), not a scene
+    if (e.path().filename() == "checks.json") continue; // the README's numbers (test_lessons)
     CAPTURE(e.path().string());
     if (is_sweep_file(j)) { // a saved sweep: every one of its runs is a valid scene
       SweepOptions o = read_sweep_file(e.path().string());
