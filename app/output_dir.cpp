@@ -1,5 +1,6 @@
 #include "app/output_dir.hpp"
 
+#include <atomic>
 #include <cerrno>
 #include <chrono>
 #include <cstdio>
@@ -80,7 +81,7 @@ OutputDir::OutputDir(const std::string& dir, bool for_run) : dir_(dir) {
   // directory has no report, so none can stand beside this run's state.
   if (for_run) fs::remove(dir + "/report.json", ec);
   // A run id: the time in milliseconds, the pid and a counter (unique on this machine).
-  static int count = 0;
+  static std::atomic<int> count{0}; // (runs of a sweep start in parallel threads)
   const auto now = std::chrono::system_clock::now().time_since_epoch();
   char id[64];
   std::snprintf(

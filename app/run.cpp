@@ -324,7 +324,9 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
                        " Newton iterations (integrator/newton_iterations) above the tolerance "
                        "integrator/newton_tolerance = " +
                        short_number(scene.spec.newton_tolerance) + " (relative residual up to " +
-                       short_number(worst_newton) + ")");
+                       short_number(worst_newton) +
+                       "; with approximate tangents Newton converges linearly: more iterations, "
+                       "a larger tolerance, or integrator/spline_jacobian = exact)");
   // (A failed run says one line, its failure; the warnings are in its report.)
   if (failure.empty())
     for (const auto& w : warnings)

@@ -19,6 +19,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <mutex>
 #include <optional>
@@ -135,6 +136,12 @@ SweepOptions read_sweep_file(const std::string& path) {
 
 namespace {
 
+/// A --set text as the scene gets it: JSON, or a bare word as a string (apply_overrides).
+json value_of(const std::string& text) {
+  const json v = json::parse(text, nullptr, false);
+  return v.is_discarded() ? json(text) : v;
+}
+
 /// A value for tables and captions: the --set text, strings without their quotes.
 std::string shown(const std::string& text) {
   try {
@@ -223,6 +230,9 @@ json sweep(const SweepOptions& opt) {
   }
   // Every combination, validated before anything runs.
   const json base = read_json(file);
+  const std::uint64_t limit = opt.max_memory > 0 ? opt.max_memory : default_memory_limit();
+  double peak = 0; // the largest run's estimated memory
+  int threads = 1; // the most element-loop threads a run asks for
   std::vector<Run> runs(static_cast<size_t>(count));
   const int digits = count > 100 ? 3 : 2;
   for (long k = 0; k < count; ++k) {
@@ -252,12 +262,16 @@ json sweep(const SweepOptions& opt) {
       if (j.contains("outputs") && j["outputs"].is_object() &&
           j["outputs"].contains("series_every"))
         outputs["series_every"] = j["outputs"]["series_every"];
-      if (j.contains("outputs") && j["outputs"].is_object() && j["outputs"].contains("state"))
-        outputs["state"] = j["outputs"]["state"];
+      // (The camera and view draw nothing themselves: the 3D contact sheet uses them.)
+      for (const char* key : {"state", "camera", "view"})
+        if (j.contains("outputs") && j["outputs"].is_object() && j["outputs"].contains(key))
+          outputs[key] = j["outputs"][key];
       j["outputs"] = outputs;
       r.dim = resolve(j, file);
-      const std::uint64_t limit = opt.max_memory > 0 ? opt.max_memory : default_memory_limit();
-      check_resources(estimate_resources(j, r.dim, file), limit, file);
+      const auto estimate = estimate_resources(j, r.dim, file);
+      check_resources(estimate, limit, file);
+      peak = std::max(peak, estimate.bytes);
+      threads = std::max(threads, j["integrator"]["threads"].get<int>());
       r.scene = std::move(j);
     } catch (const std::exception& e) {
       throw std::runtime_error("sweep run " + r.name + " (" + which + "): " + e.what());
@@ -288,11 +302,28 @@ json sweep(const SweepOptions& opt) {
     return {{"scene", file}, {"metric", metric}, {"runs", list}, {"dry_run", true}};
   }
   const OutputDir top(opt.out_dir, /*for_run=*/false); // locked: one sweep here at a time
+  std::error_code ec;
+  fs::remove_all(opt.out_dir + "/runs", ec); // an earlier sweep's runs would stand beside these
   const int hw = int(std::max(1u, std::thread::hardware_concurrency()));
-  const int jobs = std::clamp(opt.jobs > 0 ? opt.jobs : hw, 1, int(count));
+  // Runs at once: as asked (default the hardware threads), but no more than the memory limit
+  // holds of the largest run, nor than the cores hold of their element-loop threads.
+  int jobs = std::clamp(opt.jobs > 0 ? opt.jobs : hw, 1, int(count));
+  const int by_memory = peak > 0 ? std::max(1, int(double(limit) / peak)) : jobs;
+  const int by_cores = std::max(1, hw / threads);
+  const int asked = jobs;
+  jobs = std::min({jobs, by_memory, opt.jobs > 0 ? jobs : by_cores});
+  json notes = json::array();
+  if (jobs < asked)
+    notes.push_back("runs at once: " + std::to_string(jobs) + " instead of " +
+                    std::to_string(asked) + " (" +
+                    (jobs == by_memory ? "the memory limit holds " + std::to_string(by_memory) +
+                                             " runs of " + format_bytes(peak)
+                                       : std::to_string(threads) + " element-loop threads a run") +
+                    ")");
   std::atomic<long> next{0};
   std::mutex print;
   std::optional<render::FigureOptions> view3; // the first 3D run's camera and look
+  std::string missing_metric;                 // a finished run whose report lacks the metric
   long finished = 0;
   auto work = [&] {
     for (long k; (k = next++) < count;) {
@@ -329,6 +360,12 @@ json sweep(const SweepOptions& opt) {
         r.status = "error", r.error = e.what();
       }
       r.seconds = std::chrono::duration<double>(Clock::now() - tr).count();
+      if (r.status == "ok" && !number_at(r.report, metric)) {
+        // A metric the report does not have: stop here rather than after every run.
+        const std::lock_guard<std::mutex> lock(print);
+        if (missing_metric.empty()) missing_metric = r.name;
+        next = count;
+      }
       if (opt.progress) {
         const std::lock_guard<std::mutex> lock(print);
         ++finished;
@@ -347,6 +384,10 @@ json sweep(const SweepOptions& opt) {
   for (int t = 1; t < jobs; ++t) pool.emplace_back(work);
   work();
   for (auto& t : pool) t.join();
+  if (!missing_metric.empty())
+    throw std::invalid_argument("--metric " + metric + ": run " + missing_metric +
+                                "'s report.json has no number there (see " + opt.out_dir +
+                                "/runs/" + missing_metric + "/report.json for what exists)");
 
   // The table.
   std::vector<std::string> spline_names;
@@ -357,23 +398,23 @@ json sweep(const SweepOptions& opt) {
     }
   json table = json::array(), warnings = json::array();
   std::ostringstream csv;
-  csv << "run";
-  for (const auto& v : opt.vary) csv << "," << v.pointer;
-  csv << ",status,warnings," << metric
-      << ",kinetic_energy,max_displacement,inverted_elements,wall_time_s";
-  for (const auto& n : spline_names) csv << ",strain:" << n;
-  csv << "\n";
   auto cell = [](const std::string& s) {
     if (s.find_first_of(",\"\n") == std::string::npos) return s;
     std::string q = "\"";
-    for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
+    for (char c : s) q += c == '"' ? std::string("\"\"") : c == '\n' ? " " : std::string(1, c);
     return q + "\"";
   };
+  csv << "run";
+  for (const auto& v : opt.vary) csv << "," << cell(v.pointer);
+  csv << ",status,warnings," << cell(metric)
+      << ",kinetic_energy,max_displacement,inverted_elements,wall_time_s";
+  for (const auto& n : spline_names) csv << "," << cell("strain:" + n);
+  csv << ",command,error\n";
   long failed = 0, with_warnings = 0, with_metric = 0;
   for (const auto& r : runs) {
     json values = json::object();
     for (size_t i = 0; i < opt.vary.size(); ++i)
-      values[opt.vary[i].pointer] = json::parse(opt.vary[i].values[r.pick[i]], nullptr, false);
+      values[opt.vary[i].pointer] = value_of(opt.vary[i].values[r.pick[i]]);
     const std::string command = command_of(r);
     const json w = r.report.contains("warnings") ? r.report["warnings"] : json::array();
     const auto m = number_at(r.report, metric);
@@ -400,7 +441,7 @@ json sweep(const SweepOptions& opt) {
       const auto v = number_at(r.report, "/metrics/splines/" + std::to_string(s) + "/strain");
       csv << "," << (v ? number_text(*v) : "");
     }
-    csv << "\n";
+    csv << "," << cell(command) << "," << cell(r.error) << "\n";
   }
   if (failed > 0)
     warnings.push_back(std::to_string(failed) + " of " + std::to_string(count) +
@@ -414,13 +455,44 @@ json sweep(const SweepOptions& opt) {
   std::vector<std::string> written;
   write_atomically(opt.out_dir + "/sweep.csv", csv.str());
   written.push_back("sweep.csv");
+  json vary = json::array();
+  for (const auto& v : opt.vary) {
+    json values = json::array();
+    for (const auto& t : v.values) values.push_back(value_of(t));
+    vary.push_back({{"pointer", v.pointer}, {"values", values}});
+  }
+  // The table first (the figures may fail; the numbers must not be lost), again at the end.
+  auto write_json = [&] {
+    const json out = {{"scene", file},
+                      {"vary", vary},
+                      {"set", opt.sets},
+                      {"metric", metric},
+                      {"jobs", jobs},
+                      {"notes", notes},
+                      {"runs", table},
+                      {"warnings", warnings},
+                      {"written", written},
+                      {"wall_time_s", std::chrono::duration<double>(Clock::now() - t0).count()}};
+    write_atomically(opt.out_dir + "/sweep.json", out.dump(2) + "\n");
+    return out;
+  };
+  write_json();
+  // Each figure on its own: one that cannot be drawn is a warning, not a lost sweep.
+  auto draw = [&](const std::string& name, const std::function<void(const std::string&)>& f) {
+    try {
+      write_file_atomically(opt.out_dir + "/" + name, f);
+      written.push_back(name);
+    } catch (const std::exception& e) {
+      warnings.push_back(name + " not drawn: " + e.what());
+    }
+  };
 
   // The metric against the first varied parameter, one line per combination of the others.
   const Vary& first = opt.vary.front();
   bool numeric = true;
   std::vector<double> xs;
   for (const auto& text : first.values) {
-    const json v = json::parse(text, nullptr, false);
+    const json v = value_of(text);
     numeric = numeric && v.is_number();
     xs.push_back(v.is_number() ? v.get<double>() : 0.0);
   }
@@ -436,9 +508,9 @@ json sweep(const SweepOptions& opt) {
         line.label += (i > 1 ? ", " : "") + pointer_name(opt.vary[i].pointer) + " = " +
                       shown(opt.vary[i].values[r.pick[i]]);
     }
-    const auto m = number_at(r.report, metric);
+    const auto m = r.status == "ok" ? number_at(r.report, metric) : std::nullopt;
     line.x.push_back(xs[r.pick[0]]);
-    line.y.push_back(m ? *m : std::nan(""));
+    line.y.push_back(m ? *m : std::nan("")); // a failed run is a gap, not a point
   }
   std::vector<render::Line> lines;
   for (auto& [rest, line] : by_rest) lines.push_back(line);
@@ -453,17 +525,14 @@ json sweep(const SweepOptions& opt) {
   co.x_label = numeric ? first.pointer : first.pointer + " (run order: see sweep.csv)";
   co.y_label = pointer_name(metric); // (the title has it whole: a long label overruns the axis)
   co.log_x = span >= 100;
-  if (with_metric > 0) {
-    write_file_atomically(opt.out_dir + "/metric.png",
-                          [&](const std::string& tmp) { render::render_chart(lines, co, tmp); });
-    written.push_back("metric.png");
-  }
+  if (with_metric > 0)
+    draw("metric.png", [&](const std::string& tmp) { render::render_chart(lines, co, tmp); });
   // ... and over time, where the runs recorded series.
   if (metric.rfind("/metrics/", 0) == 0) {
     const std::string sub = metric.substr(8);
     std::vector<render::Line> over;
     for (const auto& r : runs) {
-      if (!r.report.contains("series")) continue;
+      if (!r.report.contains("series") || r.status != "ok") continue;
       render::Line line;
       for (size_t i = 0; i < opt.vary.size(); ++i)
         line.label += (i ? ", " : "") + pointer_name(opt.vary[i].pointer) + " = " +
@@ -480,9 +549,8 @@ json sweep(const SweepOptions& opt) {
       ct.title = "sweep of " + fs::path(file).stem().string() + ": " + metric + " over time";
       ct.x_label = "time [s]";
       ct.log_x = false;
-      write_file_atomically(opt.out_dir + "/metric_over_time.png",
-                            [&](const std::string& tmp) { render::render_chart(over, ct, tmp); });
-      written.push_back("metric_over_time.png");
+      draw("metric_over_time.png",
+           [&](const std::string& tmp) { render::render_chart(over, ct, tmp); });
     }
   }
   // The contact sheet: each finished run's final state, one box and one energy scale.
@@ -500,8 +568,16 @@ json sweep(const SweepOptions& opt) {
                (runs[0].dim == 2 ? " (one box, one energy scale)" : " (one camera, one box)");
   std::vector<Snapshot<2>> sheet2;
   std::vector<Snapshot<3>> sheet3;
+  // At most kSheetPanels panels: a taller image than Cairo's 32767 px cannot be written.
+  constexpr int kSheetPanels = 36;
+  int shown_runs = 0, with_state = 0;
+  for (const auto& r : runs) with_state += (r.snap2 || r.snap3) ? 1 : 0;
+  if (with_state > kSheetPanels)
+    warnings.push_back("contact_sheet.png shows the first " + std::to_string(kSheetPanels) +
+                       " of " + std::to_string(with_state) + " runs");
   for (const auto& r : runs) {
     if (!r.snap2 && !r.snap3) continue;
+    if (++shown_runs > kSheetPanels) break;
     std::string caption = r.name + ":";
     for (size_t i = 0; i < opt.vary.size(); ++i)
       caption += (i ? ", " : " ") + pointer_name(opt.vary[i].pointer) + " = " +
@@ -515,31 +591,17 @@ json sweep(const SweepOptions& opt) {
   if (n > 0) {
     render::FigureOptions fo = sheet3.empty() ? render::FigureOptions{} : *view3;
     fo.width = 420 * std::min(n, 4);
-    write_file_atomically(opt.out_dir + "/contact_sheet.png", [&](const std::string& tmp) {
+    draw("contact_sheet.png", [&](const std::string& tmp) {
       if (!sheet2.empty())
         render::render_moments(sheet2, fo, tmp, text);
       else
         render::render_moments(sheet3, fo, tmp, text);
     });
-    written.push_back("contact_sheet.png");
   }
 
-  json vary = json::array();
-  for (const auto& v : opt.vary) {
-    json values = json::array();
-    for (const auto& t : v.values) values.push_back(json::parse(t, nullptr, false));
-    vary.push_back({{"pointer", v.pointer}, {"values", values}});
-  }
-  const json out = {{"scene", file},
-                    {"vary", vary},
-                    {"set", opt.sets},
-                    {"metric", metric},
-                    {"jobs", jobs},
-                    {"runs", table},
-                    {"warnings", warnings},
-                    {"written", written},
-                    {"wall_time_s", std::chrono::duration<double>(Clock::now() - t0).count()}};
-  write_atomically(opt.out_dir + "/sweep.json", out.dump(2) + "\n");
+  const json out = write_json();
+  for (const auto& n : notes)
+    std::fprintf(stderr, "actspline: sweep: %s\n", n.get<std::string>().c_str());
   for (const auto& w : warnings)
     std::fprintf(stderr, "actspline: warning: %s: sweep: %s\n", file.c_str(),
                  w.get<std::string>().c_str());

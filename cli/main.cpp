@@ -9,6 +9,7 @@
 //
 // Exit status: 0 ok, 1 I/O error writing outputs, 2 bad input, 3 numerical failure, 4 --strict
 // with warnings.
+#include "app/course.hpp"
 #include "app/figure.hpp"
 #include "app/output_dir.hpp"
 #include "app/resources.hpp"
@@ -51,7 +52,8 @@ void add_scene_options(CLI::App& cmd, SceneArgs& a, const char* out_help) {
   cmd.add_option("--set", a.sets,
                  "overrides one scene value before validation, e.g. "
                  "--set /splines/0/activation/keys/1/alpha=0.8 (lesson 01; repeatable)")
-      ->type_name("/json/pointer=value");
+      ->type_name("/json/pointer=value")
+      ->allow_extra_args(false); // one value each: `--set A scene.json` leaves the scene
   cmd.add_option("--threads", a.threads,
                  "sets /integrator/threads (element loops; results do not depend on it)")
       ->type_name("N");
@@ -195,6 +197,13 @@ int sweep_command(SceneArgs& a, const SweepArgs& w) {
   for (const auto& f : out["written"])
     if (f != "sweep.csv") std::printf(", %s", f.get<std::string>().c_str());
   std::printf("\n");
+  // A run that went numerically wrong makes the sweep's status what `run`'s would be.
+  long failed = 0;
+  for (const auto& r : out["runs"]) failed += r["status"] == "ok" ? 0 : 1;
+  if (failed > 0) {
+    std::fprintf(stderr, "actspline: sweep: %ld run(s) failed; exit status 3\n", failed);
+    return 3;
+  }
   if (w.strict && !out["warnings"].empty()) {
     std::fprintf(stderr, "actspline: --strict: %zu warning(s); exit status 4\n",
                  out["warnings"].size());
@@ -282,7 +291,8 @@ int main_checked(int argc, char** argv) {
       ->add_option("--vary", sw.vary,
                    "one varied parameter and its values (repeatable: every combination runs), "
                    "e.g. --vary /splines/0/kappa=250,1000,4000")
-      ->type_name("/json/pointer=v1,v2,...");
+      ->type_name("/json/pointer=v1,v2,...")
+      ->allow_extra_args(false);
   sweep
       ->add_option("--metric", sw.metric,
                    "a JSON pointer into each run's report.json, charted against the first "
@@ -328,6 +338,28 @@ int main_checked(int argc, char** argv) {
       "DIR/watch.json says what the page says, for scripts.\n\n" +
       std::string(kExitStatus));
 
+  actspline::app::CourseOptions co;
+  co.repo_dir = ACTSPLINE_SOURCE_DIR;
+  co.out_dir = "out/course";
+  auto* course = app.add_subcommand(
+      "course", "runs every lesson's commands and writes DIR/index.html linking their figures");
+  course->add_option("--out", co.out_dir, "the output directory")->capture_default_str();
+  course->add_option("--only", co.only, "the lessons to build, by number or name")
+      ->delimiter(',')
+      ->type_name("NN[,NN]")
+      ->allow_extra_args(false);
+  course
+      ->add_option("--source", co.repo_dir,
+                   "the repository root (lessons/ and the commands' relative paths)")
+      ->capture_default_str();
+  course->footer(
+      "Each lesson's commands are the ones its README gives (listed in its checks.json); each\n"
+      "runs into DIR/<lesson>/<name>/ (console.txt, report.json, figures, ...). DIR/index.html\n"
+      "shows per lesson its title, idea and a link to its README, and per command its status,\n"
+      "warnings, console summary and figures; DIR/course.json says the same for scripts. The\n"
+      "whole course takes about 35 s on 2 cores (the 3D arm 20 s of it).\n\n" +
+      std::string(kExitStatus));
+
   actspline::bench::Options bopt;
   bopt.source_dir = ACTSPLINE_SOURCE_DIR;
   bopt.progress = true;
@@ -338,7 +370,8 @@ int main_checked(int argc, char** argv) {
   bench->add_flag("--quick", bopt.quick, "a reduced sweep that checks the output's shape");
   bench->add_option("--only", only, "the suites to run (see --list)")
       ->delimiter(',')
-      ->type_name("SUITE[,SUITE]");
+      ->type_name("SUITE[,SUITE]")
+      ->allow_extra_args(false);
   bench->add_flag("--list", list, "names the suites");
   bench->add_option("--out", bopt.out_dir, "the output directory")->capture_default_str();
   bench->add_option("--source", bopt.source_dir, "the repository root (lesson scenes)")
@@ -354,6 +387,13 @@ int main_checked(int argc, char** argv) {
   for (const auto* s : app.get_subcommands({}))
     names += (names.empty() ? "" : ", ") + s->get_name();
   if (argc < 2) throw Usage(cat("no command given; commands: ", names, " (see actspline --help)"));
+  if (std::string(argv[1]) == "help") { // as before CLI11: `actspline help [COMMAND]`
+    const CLI::App* sub = nullptr;
+    for (const auto* s : app.get_subcommands({}))
+      if (argc > 2 && s->get_name() == argv[2]) sub = s;
+    std::cout << (sub ? sub->help() : app.help());
+    return 0;
+  }
   bool known = false;
   for (const auto* s : app.get_subcommands({})) known = known || s->get_name() == argv[1];
   if (const std::string first = argv[1]; first[0] != '-' && !known)
@@ -379,6 +419,21 @@ int main_checked(int argc, char** argv) {
   }
   if (run->parsed()) return run_command(scene, steps, strict);
   if (figure->parsed()) return figure_command(scene, fig);
+  if (course->parsed()) {
+    co.lessons_dir = (std::filesystem::path(co.repo_dir) / "lessons").string();
+    co.binary = std::filesystem::read_symlink("/proc/self/exe").string();
+    co.progress = true;
+    actspline::app::json c;
+    try {
+      c = actspline::app::build_course(co);
+    } catch (const std::invalid_argument& e) {
+      throw Usage(e.what());
+    }
+    std::printf("course: %d lesson(s), %d command(s), %d failed, in %.1f s; wrote %s/index.html\n",
+                c["lessons"].get<int>(), c["commands"].get<int>(), c["failures"].get<int>(),
+                c["wall_time_s"].get<double>(), co.out_dir.c_str());
+    return c["failures"].get<int>() > 0 ? 3 : 0;
+  }
   if (sweep->parsed()) return sweep_command(scene, sw);
   if (watch->parsed()) {
     wo.scene_file = scene.scene_file;

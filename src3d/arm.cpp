@@ -6,12 +6,15 @@
 #include <Eigen/Dense>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <fcntl.h>
 #include <filesystem>
+#include <mutex>
 #include <spawn.h>
 #include <sstream>
 #include <sys/wait.h>
@@ -101,7 +104,8 @@ void run_mesher(const ArmShape& shape, const std::string& path) {
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
   int err[2];
-  if (::pipe(err) != 0) throw Error("arm: cannot start the mesher (pipe)");
+  // Close-on-exec: a mesher another thread starts meanwhile must not hold this pipe open.
+  if (::pipe2(err, O_CLOEXEC) != 0) throw Error("arm: cannot start the mesher (pipe)");
   posix_spawn_file_actions_t fa;
   posix_spawn_file_actions_init(&fa);
   posix_spawn_file_actions_adddup2(&fa, err[1], 2);
@@ -187,6 +191,10 @@ std::string default_cache_dir() {
 ArmMesh arm(const ArmShape& shape, const std::string& cache_dir, double cache_after_s) {
   namespace fs = std::filesystem;
   check_shape(shape);
+  // Runs of a sweep build arms in parallel threads: one meshes a shape, the others then read
+  // it from the cache instead of meshing it too.
+  static std::mutex meshing;
+  const std::lock_guard<std::mutex> lock(meshing);
   using Clock = std::chrono::steady_clock;
   const auto t0 = Clock::now();
   const std::string cache =
@@ -210,8 +218,9 @@ ArmMesh arm(const ArmShape& shape, const std::string& cache_dir, double cache_af
     std::error_code ec;
     std::string dir = cache_dir.empty() ? fs::temp_directory_path(ec).string() : cache_dir;
     if (!cache_dir.empty()) fs::create_directories(cache_dir, ec);
-    const std::string tmp =
-        dir + "/.arm-" + hex(shape_hash(shape)) + ".tmp" + std::to_string(::getpid()) + ".msh";
+    static std::atomic<long> serial{0}; // unique across processes and threads
+    const std::string tmp = dir + "/.arm-" + hex(shape_hash(shape)) + ".tmp" +
+                            std::to_string(::getpid()) + "-" + std::to_string(++serial) + ".msh";
     try {
       run_mesher(shape, tmp);
     } catch (...) {

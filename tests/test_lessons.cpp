@@ -3,7 +3,8 @@
 // it (a JSON pointer into the run's report.json, state.json or sweep.json). Each case here runs
 // those commands as a student would (the real binary, the README's arguments, only --out
 // changed) and checks that
-//   - the README still gives each command and still states each number, verbatim;
+//   - the README still gives each command and states each number verbatim, once (or a
+//     "context" around it, such as its table row up to it, once);
 //   - each number is the tool's value rounded to the digits the README writes (|value - stated|
 //     <= half a unit of its last digit; "tolerance" overrides), or, for "below", that the value
 //     (an array: its norm) is at most that bound (round-off quantities written as "~2e-13").
@@ -61,6 +62,12 @@ double parse_stated(std::string s, double& half_unit) {
   return v;
 }
 
+int occurrences(const std::string& text, const std::string& what) {
+  int n = 0;
+  for (auto at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
+  return n;
+}
+
 double magnitude(const json& v) {
   if (!v.is_array()) return std::abs(v.get<double>());
   double s = 0;
@@ -98,7 +105,15 @@ void check_lesson(const std::string& name) {
     CAPTURE(stated);
     CAPTURE(pointer);
     CAPTURE(file);
-    CHECK_MESSAGE(readme.find(stated) != std::string::npos, "the README no longer states it");
+    // Where the README states it: the number alone when it occurs once, else a "context" (the
+    // text around it, e.g. its table row up to it) that occurs once and holds it.
+    const std::string where = c.value("context", stated);
+    CAPTURE(where);
+    CHECK_MESSAGE(where.find(stated) != std::string::npos, "the context does not hold the number");
+    CHECK_MESSAGE(occurrences(readme, where) == 1,
+                  "the README states it "
+                      << occurrences(readme, where)
+                      << " times (1 expected: give a context that occurs once)");
     const json data = actspline::app::read_json((dirs.at(c["run"]) / file).string());
     const json::json_pointer p(pointer);
     REQUIRE_MESSAGE(data.contains(p), "the tool writes no value there");

@@ -208,3 +208,45 @@ TEST_CASE("a sweep file: its scene relative to it, and one-line errors with thei
   CHECK(s["runs"].size() == 2);
   CHECK(s["runs"][0]["metrics"]["time"].get<double>() == doctest::Approx(5 * 0.004));
 }
+
+TEST_CASE("a sweep of words, a failed run, and more runs than a contact sheet holds") {
+  // Bare words are strings, as --set reads them; sweep.json stays valid JSON.
+  const std::string scene = write("bar_words.json", bar().dump());
+  SweepOptions o;
+  o.scene_file = scene;
+  o.vary = {parse_vary("/splines/0/basis=linear,catmull-rom")};
+  o.steps = 5;
+  o.out_dir = (temp_dir() / "words").string();
+  sweep(o);
+  const json words = read_json((temp_dir() / "words" / "sweep.json").string());
+  CHECK(words["runs"][1]["values"]["/splines/0/basis"] == "catmull-rom");
+  CHECK(words["vary"][0]["values"] == json::array({"linear", "catmull-rom"}));
+  // A run that diverges: "failed" with its error, a gap in the chart, exit status 3.
+  json j = bar();
+  j["integrator"] = json::parse(R"({"type": "symplectic-euler", "dt": 1e-5})");
+  const std::string unstable = write("bar_unstable.json", j.dump());
+  const std::string out = (temp_dir() / "unstable").string();
+  CHECK(run_cli("sweep " + unstable + " --vary /integrator/dt=1e-5,0.01 --steps 300 --out " +
+                out) == std::to_string(3 << 8));
+  const json u = read_json(out + "/sweep.json");
+  CHECK(u["runs"][0]["status"] == "ok");
+  CHECK(u["runs"][1]["status"] == "failed");
+  CHECK(u["runs"][1]["error"].get<std::string>().find("diverging") != std::string::npos);
+  CHECK(u["warnings"][0] ==
+        "1 of 2 run(s) did not finish (status and error in sweep.csv and sweep.json)");
+  // 40 runs: the table has them all, the contact sheet the first 36, and says so.
+  o.vary = {parse_vary("/splines/0/kappa=" + [] {
+    std::string v;
+    for (int k = 1; k <= 40; ++k) {
+      if (k > 1) v += ',';
+      v += std::to_string(100 * k);
+    }
+    return v;
+  }())};
+  o.steps = 1;
+  o.out_dir = (temp_dir() / "many").string();
+  const json many = sweep(o);
+  CHECK(many["runs"].size() == 40);
+  CHECK(many["warnings"] == json::array({"contact_sheet.png shows the first 36 of 40 runs"}));
+  CHECK(fs::exists(temp_dir() / "many" / "contact_sheet.png"));
+}
