@@ -2,6 +2,7 @@
 
 #include "app/outputs.hpp"
 #include "app/scene_io.hpp"
+#include "core/spline_forces.hpp"
 
 #include <algorithm>
 #include <cerrno>
@@ -85,6 +86,15 @@ template <int D> json metrics(const Simulation<D>& sim) {
   for (int s = 0; s < int(sim.splines().size()); ++s) {
     const auto& sp = sim.splines()[s];
     const double rest = sp.coef.l0.sum(), now = sim.spline_length(s);
+    // The springs' tension k_i (l_i - alpha_i l0_i) [N] (eq. 4 without its damping term):
+    // positive pulls the segment's ends together.
+    const auto P = sim.spline_points(s);
+    double t_min = 0, t_max = 0;
+    for (Eigen::Index i = 0; i < sp.coef.l0.size(); ++i) {
+      const double l = (P.col(i + 1) - P.col(i)).norm();
+      const double t = sp.coef.k[i] * (l - sp.alpha[i] * sp.coef.l0[i]);
+      t_min = i == 0 ? t : std::min(t_min, t), t_max = i == 0 ? t : std::max(t_max, t);
+    }
     lengths.push_back(
         {{"name", sp.name},
          {"rest_length", rest},
@@ -92,7 +102,10 @@ template <int D> json metrics(const Simulation<D>& sim) {
          {"strain", now / rest - 1},
          {"middle_half_strain", middle_strain<D>(sim.spline_points(s), sp.binding.p0)},
          {"alpha_mean", sp.alpha.mean()},
-         {"alpha_min", sp.alpha.minCoeff()}});
+         {"alpha_min", sp.alpha.minCoeff()},
+         {"tension_min", t_min},
+         {"tension_max", t_max},
+         {"energy", spline_energy<D>(P, sp.coef, sp.alpha)}});
   }
   m["splines"] = lengths;
   if (const auto* sk = sim.skeleton()) {

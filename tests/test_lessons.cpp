@@ -163,6 +163,10 @@ TEST_CASE("lesson 01's README numbers are what the tool computes") {
   check_lesson("01-contracting-bar");
 }
 
+TEST_CASE("lesson 05's README numbers are what the tool computes") {
+  check_lesson("05-one-spring");
+}
+
 TEST_CASE("lesson 02's README numbers are what the tool computes") {
   check_lesson("02-bending-snake");
 }
