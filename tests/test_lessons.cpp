@@ -167,6 +167,10 @@ TEST_CASE("lesson 05's README numbers are what the tool computes") {
   check_lesson("05-one-spring");
 }
 
+TEST_CASE("lesson 06's README numbers are what the tool computes") {
+  check_lesson("06-transfer");
+}
+
 TEST_CASE("lesson 02's README numbers are what the tool computes") {
   check_lesson("02-bending-snake");
 }
