@@ -13,6 +13,7 @@
 #include <fstream>
 #include <regex>
 #include <sstream>
+#include <sys/wait.h>
 
 namespace actspline::app {
 
@@ -129,7 +130,7 @@ std::string course_page(const std::vector<LessonInfo>& lessons, const json& runs
     o << "</p>\n";
     if (!runs.contains(L.name)) continue;
     for (const auto& r : runs[L.name]) {
-      const bool ok = r["status"] == "ok";
+      const bool ok = r["status"].get<std::string>().rfind("ok", 0) == 0;
       failed += ok ? 0 : 1;
       o << "<h3>" << html(r["run"].get<std::string>()) << ": <span class=\""
         << (ok ? "ok" : "failed") << "\">" << html(r["status"].get<std::string>()) << "</span>";
@@ -210,18 +211,24 @@ json build_course(const CourseOptions& opt) {
       const std::string cmd = "cd " + quoted(opt.repo_dir) + " && " + quoted(opt.binary) + " " +
                               own + " --out " + quoted(dir.string()) + " >" + quoted(log) + " 2>&1";
       const auto tr = Clock::now();
-      const int status = std::system(cmd.c_str());
+      const int raw = std::system(cmd.c_str());
+      const int status = WIFEXITED(raw) ? WEXITSTATUS(raw) : 128 + WTERMSIG(raw);
+      const int expected = spec.value("status", 0); // a lesson may show a failure on purpose
       const double seconds = std::chrono::duration<double>(Clock::now() - tr).count();
       ++commands;
       json r = {{"run", name},
                 {"args", own},
                 {"seconds", std::round(seconds * 100) / 100},
-                {"status", status == 0 ? "ok" : "failed"},
+                {"status", status == expected
+                               ? (expected == 0 ? std::string("ok")
+                                                : "ok (exit status " + std::to_string(status) +
+                                                      ", as the lesson expects)")
+                               : "failed (exit status " + std::to_string(status) + ")"},
                 {"images", json::array()},
                 {"links", json::array()},
                 {"warnings", 0},
                 {"summary", ""}};
-      if (status != 0) ++failures;
+      if (status != expected) ++failures;
       const fs::path rel = fs::path(L.name) / name;
       auto add = [&](const std::string& file) {
         const std::string ext = fs::path(file).extension().string();
@@ -243,7 +250,7 @@ json build_course(const CourseOptions& opt) {
         for (const auto& f : sw.value("written", json::array())) add(f);
         add("sweep.csv");
       }
-      if (status != 0) r["summary"] = slurp(log);
+      if (status != expected) r["summary"] = slurp(log);
       r["links"].push_back((rel / "console.txt").string());
       if (opt.progress) {
         std::printf("course: %s %s: %s (%.1f s)\n", L.name.c_str(), name.c_str(),

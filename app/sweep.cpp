@@ -524,7 +524,7 @@ json sweep(const SweepOptions& opt) {
       "sweep of " + fs::path(file).stem().string() + ": " + metric + " against " + first.pointer;
   co.x_label = numeric ? first.pointer : first.pointer + " (run order: see sweep.csv)";
   co.y_label = pointer_name(metric); // (the title has it whole: a long label overruns the axis)
-  co.log_x = span >= 100;
+  co.log_x = span >= 10; // (values a decade or more apart: doubling steps, stiffnesses)
   if (with_metric > 0)
     draw("metric.png", [&](const std::string& tmp) { render::render_chart(lines, co, tmp); });
   // ... and over time, where the runs recorded series.

@@ -22,6 +22,7 @@
 #include <regex>
 #include <sstream>
 #include <string>
+#include <sys/wait.h>
 #include <unistd.h>
 
 namespace fs = std::filesystem;
@@ -95,7 +96,11 @@ void check_lesson(const std::string& name) {
     const std::string cmd = std::string(ACTSPLINE_BINARY) + " " + own + " --out " + o.string() +
                             " >" + (out / (run + ".log")).string() + " 2>&1";
     const int status = std::system(("cd " ACTSPLINE_SOURCE_DIR " && " + cmd).c_str());
-    REQUIRE_MESSAGE(status == 0, slurp(out / (run + ".log")));
+    // A command may be meant to fail (a sweep whose runs diverge exits 3): its checks.json
+    // says which status it expects.
+    const int expected = spec.value("status", 0);
+    REQUIRE_MESSAGE(WIFEXITED(status), slurp(out / (run + ".log")));
+    REQUIRE_MESSAGE(WEXITSTATUS(status) == expected, slurp(out / (run + ".log")));
     dirs[run] = o;
   }
   int checked = 0;
@@ -118,7 +123,9 @@ void check_lesson(const std::string& name) {
     const json::json_pointer p(pointer);
     REQUIRE_MESSAGE(data.contains(p), "the tool writes no value there");
     const json& value = data.at(p);
-    if (c.contains("below")) {
+    if (value.is_string()) { // a word the README writes as the tool does ("ok", "failed")
+      CHECK(value.get<std::string>() == stated);
+    } else if (c.contains("below")) {
       CHECK(magnitude(value) <= c["below"].get<double>());
     } else {
       double half = 0;
@@ -169,6 +176,10 @@ TEST_CASE("lesson 05's README numbers are what the tool computes") {
 
 TEST_CASE("lesson 06's README numbers are what the tool computes") {
   check_lesson("06-transfer");
+}
+
+TEST_CASE("lesson 07's README numbers are what the tool computes") {
+  check_lesson("07-explicit-implicit");
 }
 
 TEST_CASE("lesson 02's README numbers are what the tool computes") {
