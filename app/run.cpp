@@ -181,6 +181,9 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
   report["dimension"] = D;
   report["vertices"] = scene.mesh->n_vertices();
   report["elements"] = scene.mesh->n_elements();
+  // The body's rest measure: area [m^2] in 2D (times the thickness for a volume), volume [m^3]
+  // in 3D: a polygonal section is smaller than its circle (lesson 08).
+  report["rest_measure"] = scene.mesh->volumes().sum();
   report["integrator"] = name(scene.spec.integrator);
   report["dt"] = scene.spec.dt;
   json splines = json::array();

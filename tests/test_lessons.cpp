@@ -186,14 +186,19 @@ TEST_CASE("lesson 02's README numbers are what the tool computes") {
   check_lesson("02-bending-snake");
 }
 
+// The heavy lessons (the SCA snakes' 3000 steps, the arm's 390 steps of 7,051 tets, the finer
+// cylinder's 15,360 tets: 4-20 s each in Release) take many minutes under AddressSanitizer: the
+// Release suite checks them, the ASan build leaves these cases out.
+#if !defined(__SANITIZE_ADDRESS__)
 TEST_CASE("lesson 03's README numbers are what the tool computes") {
   check_lesson("03-sca-snakes");
 }
 
-// The arm's 390 steps of 7,051 tets take about 20 s in Release and many minutes under
-// AddressSanitizer: the Release suite checks it (the ASan build leaves the case out).
-#if !defined(__SANITIZE_ADDRESS__)
 TEST_CASE("lesson 04's README numbers are what the tool computes") {
   check_lesson("04-arm");
+}
+
+TEST_CASE("lesson 08's README numbers are what the tool computes") {
+  check_lesson("08-cylinder");
 }
 #endif
