@@ -249,6 +249,12 @@ json build_course(const CourseOptions& opt) {
         r["warnings"] = sw.value("warnings", json::array()).size();
         for (const auto& f : sw.value("written", json::array())) add(f);
         add("sweep.csv");
+      } else { // `figure`: the images it wrote
+        std::vector<std::string> files;
+        for (const auto& e : fs::directory_iterator(dir))
+          if (e.is_regular_file()) files.push_back(e.path().filename().string());
+        std::sort(files.begin(), files.end());
+        for (const auto& f : files) add(f);
       }
       if (status != expected) r["summary"] = slurp(log);
       r["links"].push_back((rel / "console.txt").string());

@@ -89,8 +89,10 @@ void check_lesson(const std::string& name) {
   for (const auto& [run, spec] : checks["runs"].items()) {
     const std::string args = spec["args"];
     CAPTURE(args);
-    CHECK_MESSAGE(readme.find("build/actspline " + args) != std::string::npos,
-                  "the README no longer gives this command");
+    // (A variant the README describes in words, "the same with basis X", says so.)
+    if (spec.value("readme_command", true))
+      CHECK_MESSAGE(readme.find("build/actspline " + args) != std::string::npos,
+                    "the README no longer gives this command");
     const fs::path o = out / run;
     const std::string own = std::regex_replace(args, std::regex(R"( --out \S+)"), "");
     const std::string cmd = std::string(ACTSPLINE_BINARY) + " " + own + " --out " + o.string() +
@@ -180,6 +182,10 @@ TEST_CASE("lesson 06's README numbers are what the tool computes") {
 
 TEST_CASE("lesson 07's README numbers are what the tool computes") {
   check_lesson("07-explicit-implicit");
+}
+
+TEST_CASE("lesson 09's README numbers are what the tool computes") {
+  check_lesson("09-bases");
 }
 
 TEST_CASE("lesson 02's README numbers are what the tool computes") {
