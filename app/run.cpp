@@ -81,6 +81,10 @@ template <int D> json metrics(const Simulation<D>& sim) {
   m["elastic_energy"] = sim.elastic_energy();
   m["spline_energy"] = sim.spline_energy();
   m["max_displacement"] = sim.max_displacement();
+  // Where the body is (a crawl's distance, lesson 10): the vertices' mass-weighted mean
+  // position (lumped masses; a bone's own mass is not in them).
+  const auto& mass = sim.masses();
+  m["centre_of_mass"] = vector(Vec<D>(sim.x() * mass / std::max(mass.sum(), 1e-300)));
   m["inverted_elements"] = sim.inverted_elements();
   json lengths = json::array();
   for (int s = 0; s < int(sim.splines().size()); ++s) {

@@ -38,7 +38,16 @@ Vary parse_vary(const std::string& arg) {
                                 json(arg).dump(-1, ' ', false, json::error_handler_t::replace) +
                                 ": expected /json/pointer=v1,v2,...");
   Vary v;
-  v.pointer = arg.substr(0, eq);
+  // "/a,/b=..." : several pointers, one value each run.
+  const std::string pointers = arg.substr(0, eq);
+  for (size_t start = 0;;) {
+    const size_t comma = pointers.find(",/", start);
+    const std::string p =
+        pointers.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
+    (v.pointer.empty() ? v.pointer : v.also.emplace_back()) = p;
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
   // Split at the commas outside brackets, braces and strings.
   int depth = 0;
   bool quoted = false;
@@ -97,13 +106,24 @@ SweepOptions read_sweep_file(const std::string& path) {
   for (size_t i = 0; i < vary.size(); ++i) {
     const std::string at = "/vary/" + std::to_string(i);
     const json& e = vary[i];
-    if (!e.is_object() || !e.contains("pointer") || !e["pointer"].is_string() ||
-        !e.contains("values") || !e["values"].is_array() || e["values"].empty() || e.size() != 2)
-      fail(at, "must be {\"pointer\": \"/json/pointer\", \"values\": [v1, v2, ...]} (got " +
+    const bool many = e.is_object() && e.contains("pointers");
+    const bool shape_ok = e.is_object() && e.size() == 2 && e.contains("values") &&
+                          e["values"].is_array() && !e["values"].empty() &&
+                          (many ? e["pointers"].is_array() && !e["pointers"].empty()
+                                : e.contains("pointer") && e["pointer"].is_string());
+    if (!shape_ok)
+      fail(at, "must be {\"pointer\": \"/json/pointer\", \"values\": [v1, v2, ...]} or "
+               "{\"pointers\": [\"/a\", \"/b\"], \"values\": [...]} (got " +
                    brief(e) + ")");
     Vary v;
-    v.pointer = e["pointer"];
-    if (v.pointer.empty() || v.pointer[0] != '/') fail(at + "/pointer", "must start with '/'");
+    const json ptrs = many ? e["pointers"] : json::array({e["pointer"]});
+    for (size_t k = 0; k < ptrs.size(); ++k) {
+      const std::string where = many ? at + "/pointers/" + std::to_string(k) : at + "/pointer";
+      if (!ptrs[k].is_string() || ptrs[k].get<std::string>().empty() ||
+          ptrs[k].get<std::string>()[0] != '/')
+        fail(where, "must be a JSON pointer starting with '/'");
+      (k == 0 ? v.pointer : v.also.emplace_back()) = ptrs[k].get<std::string>();
+    }
     for (const auto& value : e["values"]) v.values.push_back(value.dump());
     o.vary.push_back(v);
   }
@@ -244,8 +264,11 @@ json sweep(const SweepOptions& opt) {
       rest /= long(opt.vary[i].values.size());
     }
     r.sets = opt.sets;
-    for (size_t i = 0; i < opt.vary.size(); ++i)
+    for (size_t i = 0; i < opt.vary.size(); ++i) {
       r.sets.push_back(opt.vary[i].pointer + "=" + opt.vary[i].values[r.pick[i]]);
+      for (const auto& p : opt.vary[i].also)
+        r.sets.push_back(p + "=" + opt.vary[i].values[r.pick[i]]);
+    }
     char name[24];
     std::snprintf(name, sizeof name, "%0*ld", digits, k);
     r.name = name;
@@ -459,7 +482,9 @@ json sweep(const SweepOptions& opt) {
   for (const auto& v : opt.vary) {
     json values = json::array();
     for (const auto& t : v.values) values.push_back(value_of(t));
-    vary.push_back({{"pointer", v.pointer}, {"values", values}});
+    json entry = {{"pointer", v.pointer}, {"values", values}};
+    if (!v.also.empty()) entry["also"] = v.also;
+    vary.push_back(entry);
   }
   // The table first (the figures may fail; the numbers must not be lost), again at the end.
   auto write_json = [&] {
@@ -524,7 +549,7 @@ json sweep(const SweepOptions& opt) {
       "sweep of " + fs::path(file).stem().string() + ": " + metric + " against " + first.pointer;
   co.x_label = numeric ? first.pointer : first.pointer + " (run order: see sweep.csv)";
   co.y_label = pointer_name(metric); // (the title has it whole: a long label overruns the axis)
-  co.log_x = span >= 10; // (values a decade or more apart: doubling steps, stiffnesses)
+  co.log_x = span >= 10;             // (values a decade or more apart: doubling steps, stiffnesses)
   if (with_metric > 0)
     draw("metric.png", [&](const std::string& tmp) { render::render_chart(lines, co, tmp); });
   // ... and over time, where the runs recorded series.

@@ -16,9 +16,13 @@ namespace actspline::app {
 struct Vary {
   std::string pointer;
   std::vector<std::string> values;
+  /// More pointers that take the same value in each run (both sides' wave frequency): one
+  /// parameter of the sweep, set in several places.
+  std::vector<std::string> also;
 };
 
-/// Parses "/json/pointer=v1,v2,..." (a comma inside [], {} or "" does not split). Throws
+/// Parses "/json/pointer=v1,v2,..." (a comma inside [], {} or "" does not split), or
+/// "/a,/b=v1,v2,..." for several pointers that take the same values. Throws
 /// std::invalid_argument with a one-line message naming `--vary`.
 Vary parse_vary(const std::string& arg);
 
@@ -41,6 +45,7 @@ struct SweepOptions {
 inline constexpr int kMaxSweepRuns = 256;
 
 /// A sweep file: {"scene": "bar.json", "vary": [{"pointer": "/...", "values": [...]}, ...],
+/// (or "pointers": ["/a", "/b"] for one parameter set in several places)
 /// "set": ["/pointer=value", ...], "metric": "/metrics/...", "steps": N, "jobs": N,
 /// "description": "..."}; the scene's path is relative to the sweep file. Throws SceneError
 /// naming the file and the pointer.

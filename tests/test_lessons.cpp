@@ -188,6 +188,10 @@ TEST_CASE("lesson 09's README numbers are what the tool computes") {
   check_lesson("09-bases");
 }
 
+TEST_CASE("lesson 10's README numbers are what the tool computes") {
+  check_lesson("10-crawl");
+}
+
 TEST_CASE("lesson 02's README numbers are what the tool computes") {
   check_lesson("02-bending-snake");
 }
