@@ -290,7 +290,8 @@ int main_checked(int argc, char** argv) {
   sweep
       ->add_option("--vary", sw.vary,
                    "one varied parameter and its values (repeatable: every combination runs), "
-                   "e.g. --vary /splines/0/kappa=250,1000,4000")
+                   "e.g. --vary /splines/0/kappa=250,1000,4000; /a,/b=1,2 sets both "
+                   "pointers to each value")
       ->type_name("/json/pointer=v1,v2,...")
       ->allow_extra_args(false);
   sweep

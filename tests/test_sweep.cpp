@@ -76,6 +76,12 @@ TEST_CASE("--vary splits at commas outside brackets and strings, and names what 
   CHECK(a.values == std::vector<std::string>{"[0,-9.81]", "[0,0]"});
   const Vary s = parse_vary(R"(/material/model="linear","a,\"b")");
   CHECK(s.values == std::vector<std::string>{R"("linear")", R"("a,\"b")"});
+  // Several pointers before the '=': one parameter set in each of them.
+  const Vary both =
+      parse_vary("/splines/0/activation/frequency,/splines/1/activation/frequency=-1,1");
+  CHECK(both.pointer == "/splines/0/activation/frequency");
+  CHECK(both.also == std::vector<std::string>{"/splines/1/activation/frequency"});
+  CHECK(both.values == std::vector<std::string>{"-1", "1"});
   CHECK_THROWS_WITH(parse_vary("splines/0/kappa=1"),
                     "--vary \"splines/0/kappa=1\": expected /json/pointer=v1,v2,...");
   CHECK_THROWS_WITH(parse_vary("/splines/0/kappa="),
@@ -196,10 +202,13 @@ TEST_CASE("a sweep file: its scene relative to it, and one-line errors with thei
   CHECK(error(R"({"vary": [{"pointer": "/a", "values": [1]}]})") ==
         "/scene: must be the scene file's path (a string, relative to this file)");
   CHECK(error(R"({"scene": "bar.json", "vary": [{"pointer": "/a", "values": []}]})") ==
-        "/vary/0: must be {\"pointer\": \"/json/pointer\", \"values\": [v1, v2, ...]} (got "
+        "/vary/0: must be {\"pointer\": \"/json/pointer\", \"values\": [v1, v2, ...]} or "
+        "{\"pointers\": [\"/a\", \"/b\"], \"values\": [...]} (got "
         "{\"pointer\":\"/a\",\"values\":[]})");
+  CHECK(error(R"({"scene": "bar.json", "vary": [{"pointers": ["/a", 3], "values": [1]}]})") ==
+        "/vary/0/pointers/1: must be a JSON pointer starting with '/'");
   CHECK(error(R"({"scene": "bar.json", "vary": [{"pointer": "a", "values": [1]}]})") ==
-        "/vary/0/pointer: must start with '/'");
+        "/vary/0/pointer: must be a JSON pointer starting with '/'");
   CHECK(error(R"({"scene": "bar.json", "vary": [{"pointer": "/a", "values": [1]}], "jobs": 0})") ==
         "/jobs: must be a whole number from 1 to 256 (got 0)");
   // From the command line: the file decides that it is a sweep.
