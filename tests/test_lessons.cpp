@@ -192,6 +192,10 @@ TEST_CASE("lesson 10's README numbers are what the tool computes") {
   check_lesson("10-crawl");
 }
 
+TEST_CASE("lesson 11's README numbers are what the tool computes") {
+  check_lesson("11-cost-accuracy");
+}
+
 TEST_CASE("lesson 02's README numbers are what the tool computes") {
   check_lesson("02-bending-snake");
 }
