@@ -3,6 +3,7 @@
 #include "app/outputs.hpp"
 #include "app/scene_io.hpp"
 #include "render/stages3d.hpp"
+#include "render/style.hpp"
 
 #include <cmath>
 #include <filesystem>
@@ -12,6 +13,12 @@ namespace actspline::app {
 template <int D>
 std::vector<std::string> figure(const LoadedScene<D>& scene, const std::string& file,
                                 const FigureRequest& req) {
+  // A time past the scene's end is refused, as run refuses a figure time past it.
+  if (req.time > scene.duration * (1 + 1e-12))
+    throw SceneError(file, "--time",
+                     "must be <= the scene's duration " + render::fmt("%g", scene.duration) +
+                         " s (got " + render::fmt("%g", req.time) +
+                         "; a longer run: --set /duration=" + render::fmt("%g", req.time) + ")");
   Simulation<D> sim = make_simulation(scene, file);
   const double T = req.time >= 0 ? req.time : scene.duration;
   const long steps = step_count(T, scene.spec.dt, file, req.time >= 0 ? "--time" : "/duration");
@@ -39,8 +46,10 @@ std::vector<std::string> figure(const LoadedScene<D>& scene, const std::string& 
   opt.width = req.options.width, opt.height = req.options.height;
   std::vector<std::string> written;
   const std::string ext = render::extension(opt.format);
+  // Named by stage and time, as the figures a run draws (figures/<scene>-<stage>-t<T>s.png).
   const std::string path =
-      base + (req.stage == render::Stage::All ? "fig2" : render::stage_letter(req.stage)) + ext;
+      base + (req.stage == render::Stage::All ? "fig2" : render::stage_letter(req.stage)) + "-t" +
+      render::fmt("%.3f", s.time) + "s" + ext;
   write_file_atomically(
       path, [&](const std::string& tmp) { render::render_figure(s, req.stage, opt, tmp); });
   written.push_back(path);

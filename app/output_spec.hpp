@@ -84,8 +84,9 @@ struct VtkOutput {
 struct ChartOutput {
   int every = 0; ///< sample every k steps; 0: no charts
   bool lengths = true, energies = true, momentum = true;
-  bool joints = true; ///< joint angles over time (scenes with bones)
-  bool alphas = true; ///< each spline's mean alpha over time
+  std::vector<double> strain_reference; ///< reference lines on charts/lengths (a prediction)
+  bool joints = true;                   ///< joint angles over time (scenes with bones)
+  bool alphas = true;                   ///< each spline's mean alpha over time
   std::string format = "png";
   int width = 900, height = 500;
 };

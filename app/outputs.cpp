@@ -541,6 +541,16 @@ void OutputRenderer<D>::finish_charts(const Simulation<D>& sim, json& r, json& m
                        }),
                        c, true, false, true});
     }
+    // Reference lines (a prediction the lesson states), dotted grey across the whole run.
+    for (double ref : o.charts.strain_reference)
+      lines.push_back({"reference " + fmt("%g", ref),
+                       {t.front(), t.back()},
+                       {ref, ref},
+                       0x666666,
+                       false,
+                       false,
+                       true,
+                       true});
     co.title = scene_.name + ": spline strain (length / rest length - 1)";
     co.y_label = "strain";
     co.log_y = false;

@@ -535,6 +535,10 @@ template <int D> void read_outputs(const json& o, LoadedScene<D>& sc, const std:
     ch.every = f["every"], ch.format = f["format"];
     ch.lengths = f["lengths"], ch.energies = f["energies"], ch.momentum = f["momentum"];
     ch.joints = f["joints"], ch.alphas = f["alphas"];
+    if (f.contains("strain_reference")) {
+      const Eigen::VectorXd v = numbers(f["strain_reference"]);
+      ch.strain_reference.assign(v.data(), v.data() + v.size());
+    }
     read_size(f, file, base + "/charts", false, ch.width, ch.height);
   }
   if (o.contains("figure1")) {

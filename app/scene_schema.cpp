@@ -581,6 +581,9 @@ Schema make_charts() {
       "charts",
       {integer("every", 10, 1, 1e9, "sample the time series every k steps (step 0 included)"),
        boolean("lengths", true, "charts/lengths: strain of each spline, whole and middle half"),
+       of(Kind::Numbers, "strain_reference", nullptr, "",
+          "charts/lengths: horizontal reference lines, e.g. a predicted strain (one value or "
+          "a list; drawn dotted and labelled with their value)"),
        boolean("energies", true, "charts/energies: kinetic, elastic and spline energy"),
        boolean("momentum", true,
                "charts/momentum: magnitudes of the linear and angular momentum (log scale)"),

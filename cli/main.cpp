@@ -252,7 +252,7 @@ int main_checked(int argc, char** argv) {
       app.add_subcommand("figure", "runs a scene up to time T and draws the stages of Figure 2");
   add_scene_options(*figure, scene,
                     "the output directory (default out/<scene name>); writes "
-                    "DIR/<scene>-<stage>.<ext>");
+                    "DIR/<scene>-<stage>-t<T>s.<ext>");
   figure
       ->add_option("--stage", fig.stage,
                    "a binding, b spline forces, c transfer, d update, all (four panels)")

@@ -25,6 +25,8 @@ template <int D> class HasOutlines {
 public:
   virtual ~HasOutlines() = default;
   virtual std::vector<Outline<D>> outlines() const = 0;
+  /// The same things where they were at the start of the run (drawn with the rest shape).
+  virtual std::vector<Outline<D>> rest_outlines() const = 0;
 };
 
 } // namespace actspline

@@ -57,8 +57,10 @@ template <int D> Snapshot<D> snapshot(const Simulation<D>& sim, const std::strin
   }
   s.energy_density = sim.elasticity().energy_density(sim.x());
   for (const auto& f : sim.force_fields())
-    if (const auto* o = dynamic_cast<const HasOutlines<D>*>(f.get()))
+    if (const auto* o = dynamic_cast<const HasOutlines<D>*>(f.get())) {
       for (auto& outline : o->outlines()) s.outlines.push_back(std::move(outline));
+      for (auto& outline : o->rest_outlines()) s.outlines0.push_back(std::move(outline));
+    }
   if (const Skeleton<D>* sk = sim.skeleton()) {
     std::vector<char> in(mesh.n_elements(), 0);
     for (int b = 0; b < sk->n_bones(); ++b) {

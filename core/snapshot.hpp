@@ -57,6 +57,7 @@ template <int D> struct Snapshot {
   Points F_act;                       ///< D x #V transferred force W^T f of the current state [N]
   Eigen::VectorXd energy_density;     ///< per element [J/m^3]
   std::vector<Outline<D>> outlines;   ///< rigid walls, obstacles and props (force fields)
+  std::vector<Outline<D>> outlines0;  ///< the same at the start of the run (stage a: at rest)
   std::vector<BoneSnapshot<D>> bones; ///< the skeleton's bones (empty without one)
 };
 

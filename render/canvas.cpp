@@ -5,11 +5,13 @@
 #include <cairo.h>
 #include <png.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <limits>
 #include <stdexcept>
 
 // LeakSanitizer (the `--sanitize` build) reads this hook: fontconfig, Pango and PLplot keep
@@ -101,6 +103,15 @@ bool write_png(cairo_surface_t* s, const char* path) {
 
 void count_surface() {
   ++g_surfaces;
+}
+
+namespace {
+thread_local double t_smallest_text = std::numeric_limits<double>::infinity();
+}
+double smallest_text_drawn() {
+  const double s = t_smallest_text;
+  t_smallest_text = std::numeric_limits<double>::infinity();
+  return s;
 }
 long surfaces_created() {
   return g_surfaces.load();
@@ -212,6 +223,7 @@ void Canvas::text(double x, double y, const std::string& s, double size, double 
   cairo_select_font_face(cr_, kFont, CAIRO_FONT_SLANT_NORMAL,
                          bold ? CAIRO_FONT_WEIGHT_BOLD : CAIRO_FONT_WEIGHT_NORMAL);
   cairo_set_font_size(cr_, size);
+  if (!s.empty()) t_smallest_text = std::min(t_smallest_text, size);
   cairo_text_extents_t ext;
   cairo_text_extents(cr_, s.c_str(), &ext);
   cairo_set_source_rgb(cr_, 0.1, 0.1, 0.1);

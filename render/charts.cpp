@@ -51,6 +51,15 @@ void points(const Line& l, const ChartOptions& o, std::vector<PLFLT>& x, std::ve
   }
 }
 
+// The power of ten a linear axis's numbers are divided by (0: none), so that its labels need at
+// most a few digits and PLplot draws no "(x10^k)" marker of its own in the corner, where it
+// collides with the title; the factor goes into the axis label instead.
+int axis_exponent(const Range& r) {
+  const double m = std::max(std::abs(r.lo), std::abs(r.hi));
+  if (!(m > 0) || (m >= 1e-2 && m < 1e4)) return 0;
+  return int(std::floor(std::log10(m)));
+}
+
 // Pads a data range: 4% each side on a linear axis, a tenth of a decade on a log axis; a range
 // of one value grows around it.
 void pad(Range& r, bool log) {
@@ -74,6 +83,12 @@ void render_chart(const std::vector<Line>& lines, const ChartOptions& o, const s
   }
   if (rx.empty()) throw std::runtime_error(path + ": a chart needs at least one drawable point");
   pad(rx, o.log_x), pad(ry, o.log_y);
+  const int ex = o.log_x ? 0 : axis_exponent(rx), ey = o.log_y ? 0 : axis_exponent(ry);
+  const double sx = std::pow(10.0, -ex), sy = std::pow(10.0, -ey);
+  rx.lo *= sx, rx.hi *= sx, ry.lo *= sy, ry.hi *= sy;
+  auto scaled_label = [](const std::string& label, int e) {
+    return e == 0 ? label : label + " (x10#u" + std::to_string(e) + "#d)";
+  };
   // PLplot ends the process on its own errors: make sure the file can be written first.
   if (std::FILE* f = std::fopen(path.c_str(), "wb"))
     std::fclose(f);
@@ -120,6 +135,8 @@ void render_chart(const std::vector<Line>& lines, const ChartOptions& o, const s
                     yl = std::string("g") + (o.log_y ? "l" : "");
   plcol0(2);
   plwidth(0.8 * scale);
+  // Up to 5 digits a label before PLplot would switch to its own exponent marker.
+  plsxax(5, 0), plsyax(5, 0);
   plbox(xl.c_str(), 0, 0, yl.c_str(), 0, 0); // grid
   plcol0(1);
   plwidth(1.2 * scale);
@@ -127,17 +144,22 @@ void render_chart(const std::vector<Line>& lines, const ChartOptions& o, const s
                     ya = std::string("bcnstv") + (o.log_y ? "l" : "");
   plbox(xa.c_str(), 0, 0, ya.c_str(), 0, 0);
   plschr(0, 1.05 * scale);
-  pllab(o.x_label.c_str(), "", o.title.c_str());
+  pllab(scaled_label(o.x_label, ex).c_str(), "", o.title.c_str());
   // Log axes' labels (10^k) are narrower than a linear axis's numbers: the label comes closer.
-  plmtex("l", o.log_y ? 4.6 : 5.2, 0.5, 0.5, o.y_label.c_str());
+  plmtex("l", o.log_y ? 4.6 : 5.2, 0.5, 0.5, scaled_label(o.y_label, ey).c_str());
   plschr(0, 0.95 * scale);
   const PLINT marks[] = {4000}, gaps[] = {2500}; // dashes [micrometres]
+  const PLINT dots[] = {1000}, dot_gaps[] = {1000};
   for (size_t i = 0; i < lines.size(); ++i) {
     points(lines[i], o, x, y);
     if (x.empty()) continue;
+    for (auto& v : x) v *= sx;
+    for (auto& v : y) v *= sy;
     plcol0(3 + int(i));
     plwidth(2.0 * scale);
-    if (lines[i].dashed)
+    if (lines[i].dotted)
+      plstyl(1, dots, dot_gaps);
+    else if (lines[i].dashed)
       plstyl(1, marks, gaps);
     else
       plstyl(0, nullptr, nullptr);
@@ -162,7 +184,8 @@ void render_chart(const std::vector<Line>& lines, const ChartOptions& o, const s
     box_colours.push_back(0), box_patterns.push_back(0);
     box_scales.push_back(1), box_widths.push_back(1);
     line_colours.push_back(3 + int(i));
-    line_styles.push_back(lines[i].dashed ? 2 : 1);
+    // PLplot's line styles: 3 long dashes (as `marks` above), 2 short ones (as `dots`).
+    line_styles.push_back(lines[i].dotted ? 2 : lines[i].dashed ? 3 : 1);
     line_widths.push_back(2.0 * scale);
     symbol_colours.push_back(3 + int(i));
     // With a line sample as well, a small marker, so that solid and dashed stay visible.

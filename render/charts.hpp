@@ -18,6 +18,7 @@ struct Line {
   bool dashed = false;
   bool markers = false; ///< a marker at every point
   bool line = true;     ///< false: markers only
+  bool dotted = false;  ///< finer dashes than `dashed` (a reference line)
 };
 
 struct ChartOptions {

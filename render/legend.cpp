@@ -100,4 +100,55 @@ double Legend::layout(Canvas* c, double x, double y, double width) const {
   return top - y;
 }
 
+Legend::Swatch rect_swatch(Rgb fill, double alpha, Rgb edge, double u, double dash) {
+  return [=](Canvas& c, double x, double y) {
+    c.rect(x + 1 * u, y - 5 * u, 18 * u, 10 * u);
+    c.fill(fill, alpha, true);
+    c.stroke(edge, 1.0, 1.0 * u, false, dash * u);
+  };
+}
+
+Legend::Swatch point_swatch(double u) {
+  return [=](Canvas& c, double x, double y) {
+    c.circle(x + 10 * u, y, 2.6 * u);
+    c.fill(hex(0xFFFFFF), 1.0, true);
+    c.stroke(hex(kSpline), 1.0, 1.0 * u);
+  };
+}
+
+Legend::Widget ruler_widget(const ArrowScale& a, double u) {
+  const double k = kRulerSize / 11;
+  Legend::Widget w;
+  w.w = a.L_max + 6 * u + measure_text(num(a.f_max) + " N (largest)", kRulerSize * u);
+  if (!(a.f_max > 0))
+    w.w = measure_text("no force: all spline forces are zero at this moment", kRulerSize * u);
+  w.h = 10 * u + 16 * u * k + 4 * u;
+  w.draw = [a, u](Canvas& c, double x, double y) {
+    arrow_scale_bar(c, x, y + 9 * u, a, u, kRulerSize);
+  };
+  return w;
+}
+
+Legend::Widget alpha_widget(double range, double u, double width) {
+  const double k = kBarSize / 10;
+  Legend::Widget w;
+  w.w = width;
+  w.h = 14 * u * k + 10 * u + 14 * u * k;
+  w.draw = [=](Canvas& c, double x, double y) {
+    alpha_bar(c, x, y + 13 * u * k, width, 10 * u, range, u, kBarSize);
+  };
+  return w;
+}
+
+Legend::Widget energy_widget(double emax, double largest, double u, double width) {
+  const double k = kBarSize / 10;
+  Legend::Widget w;
+  w.w = width;
+  w.h = 14 * u * k + 10 * u + 14 * u * k;
+  w.draw = [=](Canvas& c, double x, double y) {
+    energy_bar(c, x, y + 13 * u * k, width, 10 * u, emax, u, kBarSize, largest);
+  };
+  return w;
+}
+
 } // namespace actspline::render

@@ -4,6 +4,7 @@
 #pragma once
 
 #include "render/canvas.hpp"
+#include "render/style.hpp"
 
 #include <functional>
 #include <string>
@@ -53,5 +54,22 @@ private:
   double size_, u_;
   std::vector<Block> blocks_;
 };
+
+// Marks and widgets shared by the 2D and 3D figures. `u` is the legend's length unit.
+
+/// A rectangle 18 x 10 u filled with `fill` at `alpha`, outlined by `edge` (dashed when dash > 0).
+Legend::Swatch rect_swatch(Rgb fill, double alpha, Rgb edge, double u, double dash = 0);
+/// A spline point: a small white circle with the spline's colour.
+Legend::Swatch point_swatch(double u);
+
+constexpr double kRulerSize = 13; ///< arrow ruler label size (its tick labels: 0.86 of it), x u
+constexpr double kBarSize = 11;   ///< colour bar label size, x u
+
+/// The log arrow ruler of `a` (arrow_scale_bar) as a widget.
+Legend::Widget ruler_widget(const ArrowScale& a, double u);
+/// The alpha colour bar (alpha_bar), `width` wide.
+Legend::Widget alpha_widget(double range, double u, double width);
+/// The energy colour bar (energy_bar), `width` wide.
+Legend::Widget energy_widget(double emax, double largest, double u, double width);
 
 } // namespace actspline::render

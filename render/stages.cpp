@@ -1,11 +1,13 @@
 #include "render/stages.hpp"
 
 #include "render/canvas.hpp"
+#include "render/legend.hpp"
 #include "render/style.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <stdexcept>
 
 namespace actspline::render {
@@ -109,13 +111,14 @@ Box world_box(const Snapshot2& s, const FigureOptions& opt) {
   }
   b.add(s.X0);
   b.add(s.x);
-  for (const auto& o : s.outlines) {
-    if (o.shape == Outline<2>::Shape::Circle) {
-      b.add(o.centre[0] - o.radius, o.centre[1] - o.radius);
-      b.add(o.centre[0] + o.radius, o.centre[1] + o.radius);
-    } else
-      b.add(o.points);
-  }
+  for (const auto* list : {&s.outlines, &s.outlines0})
+    for (const auto& o : *list) {
+      if (o.shape == Outline<2>::Shape::Circle) {
+        b.add(o.centre[0] - o.radius, o.centre[1] - o.radius);
+        b.add(o.centre[0] + o.radius, o.centre[1] + o.radius);
+      } else
+        b.add(o.points);
+    }
   for (const auto& sp : s.splines) {
     b.add(sp.p);
     for (const auto& c : sp.control) b.add(c[0], c[1]);
@@ -123,29 +126,37 @@ Box world_box(const Snapshot2& s, const FigureOptions& opt) {
   return b;
 }
 
-// Sizes of one panel in device units; u scales fonts, lines and margins with the panel width.
+// Sizes of one panel in device units: u scales lines, marks and margins with the panel width;
+// t scales text and legends and is never below 1, so that the smallest text (11 t) stays at
+// least 11 px however small the panel (a 2 x 2 figure 1200 px wide has 600 px panels).
 struct PanelMetrics {
-  double u, title, legend, pad, margin, L_max;
+  double u, t, text, title, pad, margin, L_max;
 };
 
 PanelMetrics metrics(double panel_width) {
   PanelMetrics m;
   m.u = std::clamp(panel_width / 1000.0, 0.55, 2.5);
-  m.title = 30 * m.u;
-  m.legend = 78 * m.u;
+  m.t = std::max(m.u, 1.0);
+  m.text = 11 * m.t;
+  m.title = 30 * m.t;
   m.pad = 8 * m.u;
   m.L_max = std::min(0.07 * panel_width, 80 * m.u);
   m.margin = 0.5 * m.L_max + 10 * m.u;
   return m;
 }
 
-double auto_panel_height(const Snapshot2& s, double panel_width, const FigureOptions& opt) {
+double legend_width(const PanelMetrics& m, double panel_width) {
+  return panel_width - 2 * m.pad - 12 * m.t;
+}
+
+double auto_panel_height(const Snapshot2& s, double panel_width, const FigureOptions& opt,
+                         double band) {
   const PanelMetrics m = metrics(panel_width);
   const Box b = world_box(s, opt);
   const double plot_w = panel_width - 2 * m.pad - 2 * m.margin;
   double plot_h = plot_w * b.h() / b.w();
   plot_h = std::clamp(plot_h, 60 * m.u, 1.2 * panel_width);
-  return m.title + plot_h + 2 * m.margin + m.legend;
+  return m.title + plot_h + 2 * m.margin + band;
 }
 
 bool stacked(const Snapshot2& s, const FigureOptions& opt) {
@@ -163,8 +174,10 @@ View fit(const Box& b, const Rect& r, double margin) {
   return v;
 }
 
-Rect plot_rect(const Rect& panel, const PanelMetrics& m) {
-  return {panel.x + m.pad, panel.y + m.title, panel.w - 2 * m.pad, panel.h - m.title - m.legend};
+// The part of a panel the scene is drawn in: below the title, above the legend band.
+Rect plot_rect(const Rect& panel, const PanelMetrics& m, double band) {
+  return {panel.x + m.pad, panel.y + m.title, panel.w - 2 * m.pad,
+          std::max(panel.h - m.title - band, 20.0)};
 }
 
 // ---- Colours -----------------------------------------------------------------------------------
@@ -274,6 +287,8 @@ void force_arrows(Canvas& c, const View& v, const Points2& at, const Points2& F,
 // ---- The four stages
 // -----------------------------------------------------------------------------
 
+// What a panel draws with: its rectangle, metrics, view, arrow rule, alpha range and energy scale,
+// and its legend (laid out, measured and drawn by Legend, wrapped to the panel's width).
 struct Panel {
   const Snapshot2& s;
   Rect rect;
@@ -282,19 +297,153 @@ struct Panel {
   ArrowScale arrows;
   double range;
   const FigureOptions& opt;
+  bool energy;
+  double emax;
+  double band; ///< height of the legend band at the panel's foot
 };
 
-void title(Canvas& c, const Panel& P, Stage st) {
-  const double u = P.m.u;
-  const std::string t = std::string("(") + stage_letter(st) + ") " + stage_title(st);
-  c.text(P.rect.x + P.m.pad, P.rect.y + 21 * u, t, 16 * u, 0.0, true);
-  const std::string when =
-      st == Stage::Binding ? "at rest, once before the run" : "t = " + fmt("%.3f s", P.s.time);
-  c.text(P.rect.x + P.rect.w - P.m.pad, P.rect.y + 21 * u, when, 12 * u, 1.0);
+bool has_energy(const Snapshot2& s, const FigureOptions& opt) {
+  return opt.energy && s.energy_density.size() == s.T.cols() && s.T.cols() > 0;
+}
+double energy_max(const Snapshot2& s, const FigureOptions& opt) {
+  if (!has_energy(s, opt)) return 0;
+  return opt.energy_max > 0 ? opt.energy_max : s.energy_density.maxCoeff();
 }
 
-double legend_y(const Panel& P) {
-  return P.rect.y + P.rect.h - P.m.legend;
+// The splines a figure shows: all of them, or with a window those with a point inside it.
+bool in_view(const SplineSnapshot2& sp, const Box& world) {
+  for (const Points2* P : {&sp.p0, &sp.p})
+    for (Eigen::Index i = 0; i < P->cols(); ++i) {
+      const double x = (*P)(0, i), y = (*P)(1, i);
+      if (x >= world.x0 && x <= world.x1 && y >= world.y0 && y <= world.y1) return true;
+    }
+  return false;
+}
+
+// One line a spline for stage a: points, scheme, radius, neighbourhood sizes, fallbacks; the
+// splines outside the view are counted, not named.
+std::string binding_info(const Snapshot2& s, const Box& world) {
+  std::string info;
+  int hidden = 0;
+  for (const auto& sp : s.splines) {
+    if (!in_view(sp, world)) {
+      ++hidden;
+      continue;
+    }
+    const char* scheme = sp.scheme == Transfer::Average      ? "average"
+                         : sp.scheme == Transfer::Consistent ? "consistent"
+                                                             : "barycentric";
+    int nmin = 1 << 30, nmax = 0;
+    for (int i = 0; i < sp.W.rows(); ++i)
+      nmin = std::min(nmin, sp.W.offset[i + 1] - sp.W.offset[i]),
+      nmax = std::max(nmax, sp.W.offset[i + 1] - sp.W.offset[i]);
+    if (sp.W.rows() == 0) nmin = 0;
+    if (!info.empty()) info += "; ";
+    info += sp.name + ": " + std::to_string(sp.p0.cols()) + " points, " + scheme;
+    if (sp.scheme != Transfer::Barycentric) info += " r = " + num(sp.radius) + " m";
+    info += ", " + std::to_string(nmin) + "-" + std::to_string(nmax) + " vertices each";
+    if (sp.fallbacks > 0) info += ", " + std::to_string(sp.fallbacks) + " fallbacks";
+    if (sp.control.empty()) info += " (control polygon not known)";
+  }
+  if (hidden > 0)
+    info += (info.empty() ? "" : "; ") + std::to_string(hidden) + " more spline" +
+            (hidden > 1 ? "s" : "") + " outside this view";
+  return info;
+}
+
+Legend stage_legend(const Snapshot2& s, Stage st, const FigureOptions& opt, const PanelMetrics& m,
+                    double panel_w, const Box& world, const ArrowScale& arrows, double range) {
+  const double t = m.t, lw = legend_width(m, panel_w);
+  const double bar_w = std::min(280 * t, lw);
+  Legend legend(m.text, t);
+  switch (st) {
+  case Stage::Binding:
+    legend.item(point_swatch(t), "spline point");
+    legend.item(
+        [t](Canvas& c, double x, double y) {
+          c.move_to(x + 1 * t, y);
+          c.line_to(x + 19 * t, y);
+          c.stroke(hex(0x555555), 1.0, 1.0 * t, false, 5 * t);
+          c.rect(x + 6.5 * t, y - 3.5 * t, 7 * t, 7 * t);
+          c.fill(hex(0x555555), 1.0);
+        },
+        "control point and control polygon (dashed)");
+    legend.item(
+        [t](Canvas& c, double x, double y) {
+          for (int k = 0; k < 3; ++k) {
+            c.circle(x + 3 * t + 7 * t * k, y, 3.4 * t);
+            c.fill(hex(kPointPalette[k]), 0.15 + 0.375 * k);
+          }
+        },
+        "neighbourhood vertices: one colour per spline point, opacity by weight; the "
+        "containing triangle outlined in the point's colour");
+    if (!s.outlines0.empty())
+      legend.item(rect_swatch(hex(0xE8C07A), 1.0, hex(0x8A5A00), t),
+                  "rigid bodies where they start (grey: fixed)");
+    legend.text(binding_info(s, world));
+    break;
+  case Stage::Forces:
+    legend.widgets({ruler_widget(arrows, t), alpha_widget(range, t, bar_w)});
+    legend.text("spline-point force f_i (eq. 6): length = L log10(1 + |f|/f0) / log10(1 + "
+                "f_max/f0), f0 = " +
+                num(arrows.f0) + " N; dot: |f| < f0");
+    break;
+  case Stage::Transfer: {
+    legend.widgets({ruler_widget(arrows, t)});
+    const Vec2 net = s.F_act.cols() > 0 ? Vec2(s.F_act.rowwise().sum()) : Vec2::Zero();
+    legend.text("vertex force F_act = W^T f (eq. 7), same arrow rule as (b); sum over vertices = "
+                "(" +
+                num(net[0]) + ", " + num(net[1]) + ") N");
+    break;
+  }
+  case Stage::Update:
+  case Stage::All: {
+    const bool energy = has_energy(s, opt);
+    const double two = std::max(std::min(bar_w, (lw - 24 * t) / 2), 200 * t);
+    std::vector<Legend::Widget> w;
+    if (energy) w.push_back(energy_widget(energy_max(s, opt), 0, t, two));
+    w.push_back(alpha_widget(range, t, energy ? two : bar_w));
+    legend.widgets(w);
+    legend.item(rect_swatch(hex(kGhostColour), 1.0, hex(0x8C8C8C), t, 3),
+                "rest shape (ghost), - - rest spline");
+    legend.item(rect_swatch(energy ? viridis(0.5) : hex(0x56B4E9), 1.0, hex(kBoundary), t),
+                std::string("deformed mesh") +
+                    (energy ? ", each triangle coloured by its strain-energy density" : ""));
+    legend.text("the spline moves with the mesh (p = B x), coloured by alpha as in (b)" +
+                std::string(!energy ? ""
+                            : opt.energy_max > 0
+                                ? "; energy colours: one scale for every moment of this "
+                                  "animation, its top the largest density over all of them"
+                                : "; energy colours: the bar's top is this moment's largest "
+                                  "density (a figure at another time has its own scale)"));
+    break;
+  }
+  }
+  return legend;
+}
+
+// The height of the legend band of a panel `panel_w` wide: its own legend's, or for the
+// four-panel figure the tallest of the four (one band for all, so that the panels share a view).
+double legend_band(const Snapshot2& s, Stage stage, const FigureOptions& opt, double panel_w,
+                   const Box& world) {
+  const PanelMetrics m = metrics(panel_w);
+  const ArrowScale arrows = arrow_scale(s, m.L_max, opt.decades);
+  const double range = alpha_range(s);
+  double band = 0;
+  for (Stage st : {Stage::Binding, Stage::Forces, Stage::Transfer, Stage::Update})
+    if (stage == Stage::All || stage == st)
+      band = std::max(band, stage_legend(s, st, opt, m, panel_w, world, arrows, range)
+                                .height(legend_width(m, panel_w)));
+  return band + 2 * m.pad + 8 * m.t;
+}
+
+void title(Canvas& c, const Panel& P, Stage st) {
+  const double t = P.m.t;
+  const std::string text = std::string("(") + stage_letter(st) + ") " + stage_title(st);
+  c.text(P.rect.x + P.m.pad, P.rect.y + 21 * t, text, 16 * t, 0.0, true);
+  const std::string when =
+      st == Stage::Binding ? "at rest, once before the run" : "t = " + fmt("%.3f s", P.s.time);
+  c.text(P.rect.x + P.rect.w - P.m.pad, P.rect.y + 21 * t, when, 12 * t, 1.0);
 }
 
 void stage_binding(Canvas& c, const Panel& P) {
@@ -347,41 +496,6 @@ void stage_binding(Canvas& c, const Panel& P) {
     c.stroke(hex(kSpline), 1.0, 1.6 * u);
     spline_points(c, v, sp.p0, u);
   }
-  // Legend.
-  const double y = legend_y(P) + 22 * u, x = P.rect.x + P.m.pad + 6 * u;
-  c.circle(x + 4 * u, y - 4 * u, 2.6 * u);
-  c.fill(hex(0xFFFFFF), 1.0, true);
-  c.stroke(hex(kSpline), 1.0, 1.0 * u);
-  c.text(x + 12 * u, y, "spline point", 11 * u);
-  c.rect(x + 105 * u, y - 7.5 * u, 7 * u, 7 * u);
-  c.fill(hex(0x555555), 1.0);
-  c.text(x + 118 * u, y, "control point, - - control polygon", 11 * u);
-  double xx = x + 330 * u;
-  for (int k = 0; k < 3; ++k) {
-    c.circle(xx + 9 * u * k, y - 4 * u, 4.2 * u);
-    c.fill(hex(kPointPalette[k]), 0.15 + 0.375 * k);
-  }
-  c.text(xx + 26 * u, y,
-         "neighbourhood vertices (one colour per spline point, opacity by weight); "
-         "containing element outlined",
-         11 * u);
-  std::string info;
-  for (const auto& sp : s.splines) {
-    const char* scheme = sp.scheme == Transfer::Average      ? "average"
-                         : sp.scheme == Transfer::Consistent ? "consistent"
-                                                             : "barycentric";
-    int nmin = 1 << 30, nmax = 0;
-    for (int i = 0; i < sp.W.rows(); ++i)
-      nmin = std::min(nmin, sp.W.offset[i + 1] - sp.W.offset[i]),
-      nmax = std::max(nmax, sp.W.offset[i + 1] - sp.W.offset[i]);
-    if (!info.empty()) info += ";  ";
-    info += sp.name + ": " + std::to_string(sp.p0.cols()) + " points, " + scheme;
-    if (sp.scheme != Transfer::Barycentric) info += " r = " + num(sp.radius) + " m";
-    info += ", " + std::to_string(nmin) + "-" + std::to_string(nmax) + " vertices each";
-    if (sp.fallbacks > 0) info += ", " + std::to_string(sp.fallbacks) + " fallbacks";
-    if (sp.control.empty()) info += " (control polygon not known)";
-  }
-  c.text(x, y + 22 * u, info, 10.5 * u);
 }
 
 void stage_forces(Canvas& c, const Panel& P) {
@@ -392,15 +506,6 @@ void stage_forces(Canvas& c, const Panel& P) {
   for (const auto& sp : s.splines) spline_by_alpha(c, v, sp, P.range, u);
   for (const auto& sp : s.splines) spline_points(c, v, sp.p, u * 0.8);
   for (const auto& sp : s.splines) force_arrows(c, v, sp.p, sp.f, P.arrows, u, kArrowColour);
-  const double y = legend_y(P) + 20 * u, x = P.rect.x + P.m.pad + 6 * u;
-  arrow_scale_bar(c, x, y, P.arrows, u);
-  c.text(x, y + 36 * u,
-         "spline-point force f_i (eq. 6): length = L log10(1 + |f|/f0) / log10(1 + f_max/f0), f0 "
-         "= " +
-             num(P.arrows.f0) + " N; dot: |f| < f0",
-         10.5 * u);
-  const double bw = std::min(260 * u, 0.3 * P.rect.w);
-  alpha_bar(c, P.rect.x + P.rect.w - P.m.pad - bw - 40 * u, y - 4 * u, bw, 10 * u, P.range, u);
 }
 
 void stage_transfer(Canvas& c, const Panel& P) {
@@ -432,13 +537,6 @@ void stage_transfer(Canvas& c, const Panel& P) {
       at.col(at.cols() - 1) = s.x.col(j), F.col(F.cols() - 1) = s.F_act.col(j);
     }
   force_arrows(c, v, at, F, P.arrows, u, kArrowColour);
-  const double y = legend_y(P) + 20 * u, x = P.rect.x + P.m.pad + 6 * u;
-  arrow_scale_bar(c, x, y, P.arrows, u);
-  const Vec2 net = s.F_act.rowwise().sum();
-  c.text(x, y + 36 * u,
-         "vertex force F_act = W^T f (eq. 7), same arrow rule as (b); sum over vertices = (" +
-             num(net[0]) + ", " + num(net[1]) + ") N",
-         10.5 * u);
 }
 
 void stage_update(Canvas& c, const Panel& P) {
@@ -454,9 +552,6 @@ void stage_update(Canvas& c, const Panel& P) {
     polyline(c, v, sp.p0);
     c.stroke(hex(0x8C8C8C), 1.0, 1.4 * u, false, 4 * u);
   }
-  const bool energy = P.opt.energy && s.energy_density.size() == s.T.cols();
-  double emax = 0;
-  if (energy) emax = P.opt.energy_max > 0 ? P.opt.energy_max : s.energy_density.maxCoeff();
   // Deformed body: per-element colour by sqrt of energy density (it spans a wide range near the
   // spline ends), or a flat fill.
   for (Eigen::Index e = 0; e < s.T.cols(); ++e) {
@@ -466,8 +561,8 @@ void stage_update(Canvas& c, const Panel& P) {
              : c.line_to(v.px(s.x(0, j)), v.py(s.x(1, j)));
     }
     c.close();
-    const Rgb col = energy && emax > 0
-                        ? viridis(std::min(1.0, std::sqrt(s.energy_density[e] / emax)))
+    const Rgb col = P.energy && P.emax > 0
+                        ? viridis(std::min(1.0, std::sqrt(s.energy_density[e] / P.emax)))
                         : hex(0x56B4E9);
     // Fill and a hairline of the same colour: no seams between neighbouring triangles.
     c.fill(col, 1.0, true);
@@ -482,34 +577,28 @@ void stage_update(Canvas& c, const Panel& P) {
     c.stroke(hex(0xFFFFFF), 1.0, 5.5 * u);
     spline_by_alpha(c, v, sp, P.range, u);
   }
-  const double y = legend_y(P) + 20 * u, x = P.rect.x + P.m.pad + 6 * u;
-  c.rect(x, y - 9 * u, 18 * u, 10 * u);
-  c.fill(hex(kGhostColour), 1.0);
-  c.text(x + 24 * u, y, "rest shape (ghost), - - rest spline", 11 * u);
-  c.text(x, y + 20 * u,
-         "deformed mesh; the spline moves with it (p = B x), coloured by alpha as in (b)", 11 * u);
-  const double bw = std::min(260 * u, 0.3 * P.rect.w);
-  const double bx = P.rect.x + P.rect.w - P.m.pad - bw - 40 * u;
-  if (energy) {
-    energy_bar(c, bx, y - 4 * u, bw, 10 * u, emax, u);
-  } else {
-    alpha_bar(c, bx, y - 4 * u, bw, 10 * u, P.range, u);
-  }
 }
 
+// One stage in `rect`; `band` is the legend band's height (legend_band).
 void draw_panel(Canvas& c, const Snapshot2& s, Stage st, const Rect& rect, const Box& world,
-                const FigureOptions& opt) {
+                const FigureOptions& opt, double band) {
   const PanelMetrics m = metrics(rect.w);
+  const ArrowScale arrows = arrow_scale(s, m.L_max, opt.decades);
+  const double range = alpha_range(s);
   Panel P{s,
           rect,
           m,
-          fit(world, plot_rect(rect, m), m.margin),
-          arrow_scale(s, m.L_max, opt.decades),
-          alpha_range(s),
-          opt};
+          fit(world, plot_rect(rect, m, band), m.margin),
+          arrows,
+          range,
+          opt,
+          has_energy(s, opt),
+          energy_max(s, opt),
+          band};
   title(c, P, st);
   c.save_clip(rect.x, rect.y, rect.w, rect.h);
-  draw_outlines(c, P.view, s.outlines, m.u);
+  // Stage a is the scene at rest: the rigid bodies where they started, not where they are now.
+  draw_outlines(c, P.view, st == Stage::Binding ? s.outlines0 : s.outlines, m.u);
   switch (st) {
   case Stage::Binding:
     stage_binding(c, P);
@@ -526,28 +615,46 @@ void draw_panel(Canvas& c, const Snapshot2& s, Stage st, const Rect& rect, const
   case Stage::All:
     break;
   }
+  const Legend legend = stage_legend(s, st, opt, m, rect.w, world, arrows, range);
+  legend.draw(c, rect.x + m.pad + 6 * m.t, rect.y + rect.h - band + m.pad + 4 * m.t,
+              legend_width(m, rect.w));
   c.restore();
 }
 
-constexpr double kHeader = 40; // figure title band of the four-panel figure, times u
+constexpr double kHeader = 40; // figure title band of the four-panel figure, times t
+
+// The four-panel layout: one column for wide bodies, else 2 x 2.
+struct Layout {
+  int cols, rows;
+  double pw, band, top;
+};
+Layout layout(const Snapshot2& s, Stage stage, const FigureOptions& opt, int W) {
+  Layout l;
+  const bool col = stage == Stage::All && stacked(s, opt);
+  l.cols = stage != Stage::All ? 1 : col ? 1 : 2;
+  l.rows = stage != Stage::All ? 1 : col ? 4 : 2;
+  l.pw = double(W) / l.cols;
+  l.band = legend_band(s, stage, opt, l.pw, world_box(s, opt));
+  l.top = stage == Stage::All ? kHeader * metrics(W).t : 0.0;
+  return l;
+}
 
 } // namespace
 
 std::pair<int, int> figure_size(const Snapshot2& s, Stage stage, const FigureOptions& opt) {
   const int W = std::max(opt.width, 64);
   if (opt.height > 0) return {W, std::max(opt.height, 64)};
-  if (stage != Stage::All) return {W, int(std::lround(auto_panel_height(s, W, opt)))};
-  const bool col = stacked(s, opt);
-  const double pw = col ? W : W / 2.0;
-  const double u = metrics(W).u;
-  const double ph = auto_panel_height(s, pw, opt);
-  return {W, int(std::lround(kHeader * u + (col ? 4 : 2) * ph))};
+  const Layout l = layout(s, stage, opt, W);
+  const double ph = auto_panel_height(s, l.pw, opt, l.band);
+  return {W, int(std::lround(l.top + l.rows * ph))};
 }
 
 View stage_view(const Snapshot2& s, Stage stage, const FigureOptions& opt) {
   const auto [W, H] = figure_size(s, stage, opt);
-  const PanelMetrics m = metrics(W);
-  return fit(world_box(s, opt), plot_rect({0, 0, double(W), double(H)}, m), m.margin);
+  const Layout l = layout(s, stage, opt, W);
+  const PanelMetrics m = metrics(l.pw);
+  const Rect first{0, l.top, l.pw, (H - l.top) / l.rows};
+  return fit(world_box(s, opt), plot_rect(first, m, l.band), m.margin);
 }
 
 void render_figure(const Snapshot2& s, Stage stage, const FigureOptions& opt,
@@ -557,21 +664,21 @@ void render_figure(const Snapshot2& s, Stage stage, const FigureOptions& opt,
   c.rect(0, 0, W, H);
   c.fill(hex(0xFFFFFF), 1.0);
   const Box world = world_box(s, opt);
+  const Layout l = layout(s, stage, opt, W);
   if (stage != Stage::All) {
-    draw_panel(c, s, stage, {0, 0, double(W), double(H)}, world, opt);
+    draw_panel(c, s, stage, {0, 0, double(W), double(H)}, world, opt, l.band);
   } else {
-    const double u = metrics(W).u;
-    const bool col = stacked(s, opt);
-    const int cols = col ? 1 : 2, rows = col ? 4 : 2;
-    const double top = kHeader * u, pw = double(W) / cols, ph = (H - top) / rows;
-    std::string t = "Figure 2: " + (s.scene.empty() ? std::string("scene") : s.scene) +
-                    " at t = " + fmt("%.3f s", s.time) + " (step " + std::to_string(s.steps) + ")";
-    c.text(12 * u, 27 * u, t, 19 * u, 0.0, true);
+    const double t = metrics(W).t, u = metrics(W).u;
+    const double ph = (H - l.top) / l.rows;
+    std::string title = "Figure 2: " + (s.scene.empty() ? std::string("scene") : s.scene) +
+                        " at t = " + fmt("%.3f s", s.time) + " (step " + std::to_string(s.steps) +
+                        ")";
+    c.text(12 * t, 27 * t, title, 19 * t, 0.0, true);
     const Stage order[] = {Stage::Binding, Stage::Forces, Stage::Transfer, Stage::Update};
     for (int k = 0; k < 4; ++k) {
-      const Rect r{(k % cols) * pw, top + (k / cols) * ph, pw, ph};
-      draw_panel(c, s, order[k], r, world, opt);
-      panel_rules(c, r, k, cols, u);
+      const Rect r{(k % l.cols) * l.pw, l.top + (k / l.cols) * ph, l.pw, ph};
+      draw_panel(c, s, order[k], r, world, opt, l.band);
+      panel_rules(c, r, k, l.cols, u);
     }
   }
   c.finish();
@@ -586,32 +693,66 @@ std::array<double, 4> world_bounds(const Snapshot2& s) {
   return {b.x0, b.y0, b.x1, b.y1};
 }
 
-void render_timelapse(const std::vector<Snapshot2>& moments, Stage stage, const FigureOptions& opt,
-                      const std::string& path) {
-  if (moments.empty()) throw std::runtime_error(path + ": a time-lapse needs at least one moment");
-  const Snapshot2& first = moments.front();
-  const int n = int(moments.size());
-  // One box for every moment (unless the caller fixed one), and one arrow scale.
+namespace {
+// One box for every moment, unless the caller fixed one.
+FigureOptions common_box(const std::vector<Snapshot2>& all, const FigureOptions& opt) {
   FigureOptions o = opt;
   if (!(o.world[2] > o.world[0] && o.world[3] > o.world[1])) {
     Box b;
-    for (const auto& m : moments) {
-      const Box mb = world_box(m, FigureOptions{});
+    for (const auto& s : all) {
+      const Box mb = world_box(s, FigureOptions{});
       b.add(mb.x0, mb.y0), b.add(mb.x1, mb.y1);
     }
     o.world = {b.x0, b.y0, b.x1, b.y1};
   }
+  return o;
+}
+} // namespace
+
+std::vector<int> distinct_moments(const std::vector<Snapshot2>& all, const FigureOptions& opt) {
+  if (all.empty()) return {};
+  const FigureOptions o = common_box(all, opt);
+  const Box world = world_box(all.front(), o);
+  const int W = std::max(o.width, 64);
+  const PanelMetrics m = metrics(W);
+  // The scale of the time-lapse's view (as auto_panel_height lays it out).
+  const double plot_w = W - 2 * m.pad - 2 * m.margin;
+  const double px_per_m =
+      std::min(plot_w / world.w(),
+               std::clamp(plot_w * world.h() / world.w(), 60 * m.u, 1.2 * W) / world.h());
+  auto moved_px = [&](const Snapshot2& a, const Snapshot2& b) {
+    if (a.x.cols() != b.x.cols()) return std::numeric_limits<double>::infinity();
+    return a.x.cols() > 0 ? (a.x - b.x).colwise().norm().maxCoeff() * px_per_m : 0.0;
+  };
+  std::vector<int> keep = {0};
+  const int N = int(all.size());
+  for (int k = 1; k < N; ++k) {
+    if (moved_px(all[k], all[keep.back()]) <= 2.0) {
+      // The last moment replaces its look-alike (the first stays: the start is always shown).
+      if (k == N - 1 && keep.size() > 1) keep.back() = k;
+      continue;
+    }
+    keep.push_back(k);
+  }
+  return keep;
+}
+
+void render_timelapse(const std::vector<Snapshot2>& all, Stage stage, const FigureOptions& opt,
+                      const std::string& path) {
+  if (all.empty()) throw std::runtime_error(path + ": a time-lapse needs at least one moment");
+  const FigureOptions o = common_box(all, opt);
+  const Snapshot2& first = all.front();
   const Box world = world_box(first, o);
   const int W = std::max(o.width, 64);
   const PanelMetrics m = metrics(W);
-  const int H = o.height > 0 ? std::max(o.height, 64)
-                             : int(std::lround(auto_panel_height(first, W, o) + 14 * m.u));
-  const double u = m.u;
-  Canvas c(o.format, W, H, path);
-  c.rect(0, 0, W, H);
-  c.fill(hex(0xFFFFFF), 1.0);
-  const Rect rect{0, 0, double(W), double(H) - 14 * u};
-  const View v = fit(world, plot_rect(rect, m), m.margin);
+  const double u = m.u, t = m.t;
+  const int N = int(all.size());
+  const std::vector<int> keep = distinct_moments(all, opt);
+  std::vector<Snapshot2> kept;
+  for (int k : keep) kept.push_back(all[size_t(k)]);
+  const std::vector<Snapshot2>& moments = kept;
+  const int n = int(moments.size());
+
   ArrowScale arrows;
   double range = 0.05;
   for (const auto& s : moments) {
@@ -622,41 +763,75 @@ void render_timelapse(const std::vector<Snapshot2>& moments, Stage stage, const 
   arrows.f0 = arrows.f_max * std::pow(10.0, -o.decades);
   arrows.L_max = m.L_max;
 
-  const std::string t =
-      "time-lapse: " + (first.scene.empty() ? std::string("scene") : first.scene) + ", " +
-      std::to_string(n) + " moments from t = " + fmt("%.3f", first.time) + " to " +
-      fmt("%.3f s", moments.back().time);
-  c.text(m.pad, 21 * u, t, 16 * u, 0.0, true);
-  c.text(W - m.pad, 21 * u, stage == Stage::Forces ? "outlines and spline forces" : "bodies",
-         12 * u, 1.0);
+  const Rgb dark = hex(0x0072B2), white = hex(0xFFFFFF);
+  auto weight = [&](int k) { return n > 1 ? double(k) / (n - 1) : 1.0; };
+  auto fill_of = [&](double w) { return mix(white, dark, 0.12 + 0.55 * w); };
+  auto line_of = [&](double w) { return mix(hex(0xC8C8C8), hex(0x1A1A1A), w); };
 
-  c.save_clip(rect.x, rect.y, rect.w, rect.h);
+  // Legend: a swatch per moment (at most 16 labelled, evenly), then what is drawn and left out.
+  Legend legend(m.text, t);
+  const int label_every = std::max(1, (n + 15) / 16);
+  for (int k = 0; k < n; ++k) {
+    if (k % label_every != 0 && k != n - 1) continue;
+    const double w = weight(k);
+    legend.item(
+        rect_swatch(fill_of(w), stage == Stage::Forces ? 0.0 : 0.45 + 0.55 * w, line_of(w), t),
+        fmt("%.2f s", moments[k].time));
+  }
+  std::string note = "older moments fainter; dashed: rest shape; the newest spline coloured by "
+                     "alpha (purple contracting, grey neutral, orange extending; range 1 +- " +
+                     num(range) + ")";
+  if (n < N)
+    note += "; " + std::to_string(N - n) + " of the " + std::to_string(N) +
+            " moments left out: no vertex had moved 2 px from a moment drawn";
+  legend.text(note);
+  if (stage == Stage::Forces) legend.widgets({ruler_widget(arrows, t)});
+  const double lw = legend_width(m, W);
+  const double band = legend.height(lw) + 2 * m.pad + 8 * t;
+
+  const int H = o.height > 0 ? std::max(o.height, 64)
+                             : int(std::lround(auto_panel_height(first, W, o, band)));
+  Canvas c(o.format, W, H, path);
+  c.rect(0, 0, W, H);
+  c.fill(hex(0xFFFFFF), 1.0);
+  const Rect rect{0, 0, double(W), double(H)};
+  const View v = fit(world, plot_rect(rect, m, band), m.margin);
+
+  const std::string title =
+      "time-lapse: " + (first.scene.empty() ? std::string("scene") : first.scene) + ", " +
+      std::to_string(n) + " moments from t = " + fmt("%.3f", moments.front().time) + " to " +
+      fmt("%.3f s", moments.back().time);
+  c.text(m.pad, 21 * t, title, 16 * t, 0.0, true);
+  // What the moments show, in words (stage d: the bodies themselves, shaded).
+  c.text(W - m.pad, 21 * t,
+         stage == Stage::Forces ? "outlines and spline forces" : "the bodies at each moment",
+         12 * t, 1.0);
+
+  c.save_clip(rect.x, rect.y, rect.w, rect.h - band);
   // Rest shape, as in stage d: a dashed ghost outline.
   boundary_path(c, v, first.X0, first.boundary);
   c.stroke(hex(0x8C8C8C), 1.0, 1.0 * u, false, 4 * u);
-  const Rgb dark = hex(0x0072B2), white = hex(0xFFFFFF);
   // Oldest first, so that newer moments lie on top; w runs from 0 (oldest) to 1 (newest).
   // Static outlines once; props at every moment, older ones fainter.
   std::vector<Outline<2>> fixed;
-  for (const auto& o : moments.back().outlines)
-    if (!o.dynamic) fixed.push_back(o);
+  for (const auto& ol : moments.back().outlines)
+    if (!ol.dynamic) fixed.push_back(ol);
   draw_outlines(c, v, fixed, u);
   for (int k = 0; k < n; ++k) {
     std::vector<Outline<2>> props;
-    for (const auto& o : moments[k].outlines)
-      if (o.dynamic) props.push_back(o);
-    draw_outlines(c, v, props, u, n > 1 ? 0.25 + 0.75 * double(k) / (n - 1) : 1.0);
+    for (const auto& ol : moments[k].outlines)
+      if (ol.dynamic) props.push_back(ol);
+    draw_outlines(c, v, props, u, 0.25 + 0.75 * weight(k));
   }
   for (int k = 0; k < n; ++k) {
     const Snapshot2& s = moments[k];
-    const double w = n > 1 ? double(k) / (n - 1) : 1.0;
-    const Rgb line = mix(hex(0xC8C8C8), hex(0x1A1A1A), w);
+    const double w = weight(k);
     if (stage != Stage::Forces) {
       triangles_path(c, v, s.x, first.T);
-      c.fill(mix(white, dark, 0.12 + 0.55 * w), 0.45 + 0.55 * w);
+      c.fill(fill_of(w), 0.45 + 0.55 * w);
     }
     boundary_path(c, v, s.x, first.boundary);
-    c.stroke(line, 1.0, (0.8 + 0.7 * w) * u);
+    c.stroke(line_of(w), 1.0, (0.8 + 0.7 * w) * u);
     for (const auto& sp : s.splines) {
       if (k == n - 1) {
         polyline(c, v, sp.p);
@@ -681,29 +856,7 @@ void render_timelapse(const std::vector<Snapshot2>& moments, Stage stage, const 
     }
   }
   c.restore();
-
-  // Legend: one swatch per moment (thinned to at most 12 labels), then the rule.
-  const double y = rect.y + rect.h - m.legend + 20 * u, x0 = m.pad + 6 * u;
-  const int label_every = std::max(1, (n + 11) / 12);
-  double x = x0;
-  for (int k = 0; k < n; ++k) {
-    const double w = n > 1 ? double(k) / (n - 1) : 1.0;
-    const bool label = k % label_every == 0 || k == n - 1;
-    if (!label) continue;
-    c.rect(x, y - 9 * u, 16 * u, 10 * u);
-    if (stage != Stage::Forces) c.fill(mix(white, dark, 0.12 + 0.55 * w), 0.45 + 0.55 * w, true);
-    c.stroke(mix(hex(0xC8C8C8), hex(0x1A1A1A), w), 1.0, 1.0 * u);
-    const std::string lab = fmt("%.2f s", moments[k].time);
-    c.text(x + 20 * u, y, lab, 10 * u);
-    x += 20 * u + c.text_width(lab, 10 * u) + 12 * u;
-    if (x > W - 120 * u) break;
-  }
-  c.text(x0, y + 22 * u,
-         "older moments fainter; dashed: rest shape; newest spline coloured by alpha (purple "
-         "contracting, grey neutral, orange extending; range 1 +- " +
-             num(range) + ")",
-         10.5 * u);
-  if (stage == Stage::Forces) arrow_scale_bar(c, x0, y + 48 * u, arrows, u);
+  legend.draw(c, m.pad + 6 * t, H - band + m.pad + 4 * t, lw);
   c.finish();
 }
 
@@ -733,28 +886,30 @@ void render_moments(const std::vector<Snapshot2>& moments, const FigureOptions& 
   // the figure's width and its text its size; others side by side, at most four in a row.
   const int cols = stacked(moments.front(), o) ? 1 : std::min(n, 4), rows = (n + cols - 1) / cols;
   const double pw = double(W) / cols;
-  const double u = metrics(W).u;
-  const double top = kHeader * u;
-  const double ph = o.height > 0 ? (std::max(o.height, 64) - top) / rows
-                                 : auto_panel_height(moments.front(), pw, o);
-  const int H = o.height > 0 ? std::max(o.height, 64) : int(std::lround(top + rows * ph));
+  const double u = metrics(W).u, t = metrics(W).t;
+  const double top = kHeader * t;
   const Box world = world_box(moments.front(), o);
+  double band = 0; // one legend band for all panels: the tallest
+  for (const auto& s : moments) band = std::max(band, legend_band(s, Stage::Update, o, pw, world));
+  const double ph = o.height > 0 ? (std::max(o.height, 64) - top) / rows
+                                 : auto_panel_height(moments.front(), pw, o, band);
+  const int H = o.height > 0 ? std::max(o.height, 64) : int(std::lround(top + rows * ph));
   Canvas c(o.format, W, H, path);
   c.rect(0, 0, W, H);
   c.fill(hex(0xFFFFFF), 1.0);
-  const std::string t =
+  const std::string title =
       !text.title.empty()
           ? text.title
           : "Figure 1: " +
                 (moments.front().scene.empty() ? std::string("scene") : moments.front().scene) +
                 ", " + std::to_string(n) + " moments of one run (one box, one energy scale)";
-  c.text(12 * u, 27 * u, t, 19 * u, 0.0, true);
+  c.text(12 * t, 27 * t, title, 19 * t, 0.0, true);
   for (int k = 0; k < n; ++k) {
     const Rect r{(k % cols) * pw, top + (k / cols) * ph, pw, ph};
-    draw_panel(c, moments[k], Stage::Update, r, world, o);
+    draw_panel(c, moments[k], Stage::Update, r, world, o, band);
     if (size_t(k) < text.captions.size()) {
       const PanelMetrics pm = metrics(r.w);
-      c.text(r.x + pm.pad, r.y + 40 * pm.u, text.captions[size_t(k)], 13 * pm.u, 0.0, true);
+      c.text(r.x + pm.pad, r.y + 40 * pm.t, text.captions[size_t(k)], 13 * pm.t, 0.0, true);
     }
     if (k % cols > 0) {
       c.move_to(r.x, r.y + 6 * u);

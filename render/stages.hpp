@@ -95,10 +95,16 @@ View stage_view(const Snapshot2& s, Stage stage, const FigureOptions& opt);
 void render_figure(const Snapshot2& s, Stage stage, const FigureOptions& opt,
                    const std::string& path);
 
+/// The moments a time-lapse draws (indices into `moments`): the first, then each one that has
+/// a vertex more than 2 px (at the time-lapse's scale) from the last one kept; the last moment
+/// replaces a look-alike before it. Moments drawn on top of each other cannot be told apart.
+std::vector<int> distinct_moments(const std::vector<Snapshot2>& moments, const FigureOptions& opt);
+
 /// A time-lapse (the paper's Figure 3): the moments of one run overlaid in one panel, older ones
-/// fainter, the last drawn in full, with a legend of their times. `stage` Update draws the bodies
-/// (spline coloured by alpha), Forces their outlines and the spline forces. The mesh topology and
-/// rest shape are taken from moments.front(); later moments need only x, time and splines.
+/// fainter, the last drawn in full, with a legend of their times; only distinct_moments() are
+/// drawn. `stage` Update draws the bodies (spline coloured by alpha), Forces their outlines and the
+/// spline forces. The mesh topology and rest shape are taken from moments.front(); later moments
+/// need only x, time and splines.
 void render_timelapse(const std::vector<Snapshot2>& moments, Stage stage, const FigureOptions& opt,
                       const std::string& path);
 
@@ -118,6 +124,11 @@ void render_moments(const std::vector<Snapshot2>& moments, const FigureOptions& 
 /// How many Cairo surfaces render/ has created in this process (figures, time-lapses, charts):
 /// lets a test see that a run without outputs never drew.
 long surfaces_created();
+
+/// The smallest text size [px, or pt in SVG/PDF] the figures drawn on this thread used since the
+/// last call, which starts the count again; +infinity when none drew text. (Readability: the
+/// figures keep text at 11 px or more at their default sizes.)
+double smallest_text_drawn();
 
 /// Colours the figures use, exposed so tests can look for them (0xRRGGBB).
 inline constexpr unsigned kArrowColour = 0x009E73; ///< Okabe-Ito bluish green

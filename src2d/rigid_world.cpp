@@ -358,6 +358,7 @@ RigidWorld::RigidWorld(const Mesh<2>& mesh, RigidWorldSpec spec) : spec_(std::mo
     }
     impl_->bodies.push_back(body);
   }
+  rest_outlines_ = outlines();
 }
 
 RigidWorld::~RigidWorld() = default;

@@ -209,6 +209,8 @@ public:
 
   /// Outlines for render (HasOutlines<2>).
   std::vector<Outline<2>> outlines() const override;
+  /// The outlines as the world was built, before any step (stage a draws the scene at rest).
+  std::vector<Outline<2>> rest_outlines() const override { return rest_outlines_; }
 
 private:
   struct Impl;
@@ -228,6 +230,7 @@ private:
   std::vector<Contact> contacts_;
   long total_contacts_ = 0, contact_steps_ = 0;
   double max_penetration_ = 0;
+  std::vector<Outline<2>> rest_outlines_;
 };
 
 } // namespace actspline::src2d

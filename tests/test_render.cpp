@@ -237,11 +237,67 @@ TEST_CASE("actspline figure: writes the stage files, rejects bad options") {
   const std::string base = std::string(ACTSPLINE_BINARY) + " figure " + kBar + " --time 0.02";
   CHECK(std::system((base + " --stage all --size 800x0 --out " + dir + " >/dev/null").c_str()) ==
         0);
-  const Image im(dir + "/bar-fig2.png");
+  const Image im(dir + "/bar-fig2-t0.020s.png"); // named by stage and time
   REQUIRE(im.ok());
   CHECK(im.width() == 800);
   CHECK(std::system((base + " --stage c --format svg --out " + dir + " >/dev/null").c_str()) == 0);
-  CHECK(fs::exists(dir + "/bar-c.svg"));
+  CHECK(fs::exists(dir + "/bar-c-t0.020s.svg"));
+  // A time past the scene's end is refused, as run refuses such a figure time.
+  CHECK(std::system((std::string(ACTSPLINE_BINARY) + " figure " + kBar + " --time 5 --out " + dir +
+                     " 2>/dev/null")
+                        .c_str()) == 2 << 8);
   CHECK(std::system((base + " --stage e --out " + dir + " 2>/dev/null").c_str()) != 0);
   CHECK(std::system((base + " --size 10x10 --out " + dir + " 2>/dev/null").c_str()) != 0);
+}
+
+TEST_CASE("text stays at 11 px or more in every 2D layout at its default size") {
+  // The four panels of a 1200 px figure in a 2 x 2 grid are 600 px wide; lines and marks scale
+  // with the panel, text does not go below 11 px (issue 14: 7 px captions were unreadable).
+  const Run run(0.05);
+  const auto s = run.snap();
+  render::smallest_text_drawn(); // start counting
+  struct Case {
+    render::Stage stage;
+    int width;
+    const char* what;
+  };
+  for (const Case& c : {Case{render::Stage::All, 1200, "four panels, one column (the bar is wide)"},
+                        Case{render::Stage::Binding, 1200, "stage a"},
+                        Case{render::Stage::Update, 800, "a frame (outputs/frames default)"},
+                        Case{render::Stage::Forces, 600, "stage b, a 600 px panel"}}) {
+    CAPTURE(c.what);
+    render::FigureOptions opt;
+    opt.width = c.width;
+    render::render_figure(s, c.stage, opt, out("text.png"));
+    CHECK(render::smallest_text_drawn() >= 11.0);
+  }
+  // A square window makes the four-panel figure a 2 x 2 grid of 600 px panels.
+  render::FigureOptions grid;
+  grid.width = 1200;
+  grid.world = {-0.1, -0.5, 1.1, 0.7};
+  render::render_figure(s, render::Stage::All, grid, out("text_grid.png"));
+  CHECK(render::smallest_text_drawn() >= 11.0);
+  std::vector<Snapshot<2>> moments = {s, s};
+  render::FigureOptions tl;
+  tl.width = 1200;
+  render::render_timelapse(moments, render::Stage::Update, tl, out("text_timelapse.png"));
+  CHECK(render::smallest_text_drawn() >= 11.0);
+}
+
+TEST_CASE("a time-lapse leaves out moments drawn on top of one it shows, never the first or last") {
+  const Run early(0.0), mid(0.1), late(2.0);
+  const auto a = early.snap(), b = mid.snap(), c = late.snap();
+  render::FigureOptions opt;
+  opt.width = 1200;
+  // The bar's ends move in by millimetres by t = 0.1 s, many pixels at this scale; a repeated
+  // moment moves 0 px.
+  CHECK(render::distinct_moments({a, b, c}, opt) == std::vector<int>{0, 1, 2});
+  CHECK(render::distinct_moments({a, a, b, b, b, c}, opt) == std::vector<int>{0, 2, 5});
+  // Every moment the same: the first is kept, and the last only where it differs.
+  CHECK(render::distinct_moments({a, a, a}, opt) == std::vector<int>{0});
+  CHECK(render::distinct_moments({a}, opt) == std::vector<int>{0});
+  // Two moments 1 px apart are one; a smaller figure merges more.
+  Snapshot<2> nudged = c;
+  nudged.x.array() += 1e-5; // 0.01 mm: far below a pixel
+  CHECK(render::distinct_moments({a, c, nudged}, opt) == std::vector<int>{0, 2});
 }

@@ -260,13 +260,14 @@ TEST_CASE("actspline figure draws 3D scenes: --view turns the camera, bad views 
   REQUIRE(run("--size 500x0 --view 0,0", "front") == 0);
   REQUIRE(run("--size 500x0 --view 90,0,persp", "end") == 0);
   REQUIRE(run("--size 500x0 --section 0.5,0,0,0,0,1", "cut") == 0);
-  const Image front((dir / "front/cyl-d.png").string()), end((dir / "end/cyl-d.png").string());
+  const Image front((dir / "front/cyl-d-t0.020s.png").string()),
+      end((dir / "end/cyl-d-t0.020s.png").string());
   REQUIRE(front.ok());
   REQUIRE(end.ok());
   CHECK(front.width() == 500);
   // From the front the cylinder is a long bar (wider than high); seen along its axis a disc.
   CHECK(front.height() < end.height());
-  CHECK(fs::exists(dir / "cut/cyl-d.png"));
+  CHECK(fs::exists(dir / "cut/cyl-d-t0.020s.png"));
   CHECK(run("--view 0", "bad") != 0);
   CHECK(run("--view 0,95", "bad") != 0);
   CHECK(run("--view 0,0,fisheye", "bad") != 0);

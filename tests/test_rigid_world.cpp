@@ -139,6 +139,24 @@ TEST_CASE("implicit Euler: a soft bar pushing a free box conserves total linear 
   }
 }
 
+TEST_CASE("rest outlines stay where the bodies started while the pushed box moves (stage a)") {
+  Collision c(Integrator::ImplicitEuler, 1e-3, 1);
+  const auto before = c.world->outlines();
+  run_collision(c, 0.4);
+  const auto now = c.world->outlines(), rest = c.world->rest_outlines();
+  REQUIRE(rest.size() == before.size());
+  REQUIRE(now.size() == before.size());
+  double moved = 0, rest_moved = 0;
+  for (size_t i = 0; i < before.size(); ++i) {
+    REQUIRE(rest[i].points.cols() == before[i].points.cols());
+    if (before[i].points.cols() == 0) continue;
+    moved = std::max(moved, (now[i].points - before[i].points).cwiseAbs().maxCoeff());
+    rest_moved = std::max(rest_moved, (rest[i].points - before[i].points).cwiseAbs().maxCoeff());
+  }
+  CHECK(moved > 1e-3); // the box was pushed
+  CHECK(rest_moved == 0.0);
+}
+
 TEST_CASE("symplectic Euler: a soft bar pushing a free box conserves linear and angular momentum") {
   Collision c(Integrator::SymplecticEuler, 2e-4);
   const Vec2 p0 = c.momentum();

@@ -381,15 +381,19 @@ TEST_CASE("step counts in checked arithmetic: no run of 0 steps or without end f
   CHECK(r.err.rfind("actspline: --steps: must be a whole number from 0 to 1000000000 (got "
                     "100000000000000000000000); ",
                     0) == 0);
-  // figure --time: inf is refused, and a finite time too large for dt is refused by its count.
+  // figure --time: inf is refused, and a finite time past the scene's duration is refused with
+  // the --set that runs longer (whose value is then checked at /duration).
   r = run_cli("figure " + f + " --time inf --out " + out.string());
   CHECK(r.status == 2);
   CHECK(r.err.rfind("actspline: --time: must be a number of seconds >= 0 (got inf); ", 0) == 0);
   r = run_cli("figure " + f + " --time 1e300 --out " + out.string());
   CHECK(r.status == 2);
   CHECK(r.err == "actspline: " + f +
-                     ": --time: time / dt = 1e+303 steps; at most 1000000000 are allowed (a "
-                     "larger dt or a shorter time)\n");
+                     ": --time: must be <= the scene's duration 0.01 s (got 1e+300; a longer "
+                     "run: --set /duration=1e+300)\n");
+  r = run_cli("figure " + f + " --time 1e300 --set /duration=1e300 --out " + out.string());
+  CHECK(r.status == 2);
+  CHECK(r.err == "actspline: " + f + ": /duration: must be >= 0 and <= 1e+06 s (got 1e+300)\n");
 }
 
 TEST_CASE("an implicit Newton solve capped before its tolerance is a warning, one that reaches "
@@ -507,7 +511,7 @@ TEST_CASE("every lesson scene is valid") {
   for (auto& e : fs::recursive_directory_iterator(fs::path(ACTSPLINE_SOURCE_DIR) / "lessons")) {
     if (e.path().extension() != ".json") continue;
     const json j = read_json(e.path().string());
-    if (j.contains("glyphs")) continue; // letter data (app/glyphs), not a scene
+    if (j.contains("glyphs")) continue;                 // letter data (app/glyphs), not a scene
     if (e.path().filename() == "checks.json") continue; // the README's numbers (test_lessons)
     CAPTURE(e.path().string());
     if (is_sweep_file(j)) { // a saved sweep: every one of its runs is a valid scene
