@@ -357,8 +357,8 @@ int main_checked(int argc, char** argv) {
       "Each lesson's commands are the ones its README gives (listed in its checks.json); each\n"
       "runs into DIR/<lesson>/<name>/ (console.txt, report.json, figures, ...). DIR/index.html\n"
       "shows per lesson its title, idea and a link to its README, and per command its status,\n"
-      "warnings, console summary and figures; DIR/course.json says the same for scripts. The\n"
-      "whole course takes about 35 s on 2 cores (the 3D arm 20 s of it).\n\n" +
+      "warnings, console summary and figures; DIR/course.json says the same for scripts. Most\n"
+      "of the time goes to lesson 04's three 3D arm runs (minutes; --only skips them).\n\n" +
       std::string(kExitStatus));
 
   actspline::bench::Options bopt;

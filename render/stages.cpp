@@ -330,20 +330,7 @@ std::string binding_info(const Snapshot2& s, const Box& world) {
       ++hidden;
       continue;
     }
-    const char* scheme = sp.scheme == Transfer::Average      ? "average"
-                         : sp.scheme == Transfer::Consistent ? "consistent"
-                                                             : "barycentric";
-    int nmin = 1 << 30, nmax = 0;
-    for (int i = 0; i < sp.W.rows(); ++i)
-      nmin = std::min(nmin, sp.W.offset[i + 1] - sp.W.offset[i]),
-      nmax = std::max(nmax, sp.W.offset[i + 1] - sp.W.offset[i]);
-    if (sp.W.rows() == 0) nmin = 0;
-    if (!info.empty()) info += "; ";
-    info += sp.name + ": " + std::to_string(sp.p0.cols()) + " points, " + scheme;
-    if (sp.scheme != Transfer::Barycentric) info += " r = " + num(sp.radius) + " m";
-    info += ", " + std::to_string(nmin) + "-" + std::to_string(nmax) + " vertices each";
-    if (sp.fallbacks > 0) info += ", " + std::to_string(sp.fallbacks) + " fallbacks";
-    if (sp.control.empty()) info += " (control polygon not known)";
+    info += (info.empty() ? "" : "; ") + binding_line(sp);
   }
   if (hidden > 0)
     info += (info.empty() ? "" : "; ") + std::to_string(hidden) + " more spline" +
@@ -412,8 +399,8 @@ Legend stage_legend(const Snapshot2& s, Stage st, const FigureOptions& opt, cons
     legend.text("the spline moves with the mesh (p = B x), coloured by alpha as in (b)" +
                 std::string(!energy ? ""
                             : opt.energy_max > 0
-                                ? "; energy colours: one scale for every moment of this "
-                                  "animation, its top the largest density over all of them"
+                                ? "; energy colours: one scale for all the panels or frames "
+                                  "drawn with this one, its top their largest density"
                                 : "; energy colours: the bar's top is this moment's largest "
                                   "density (a figure at another time has its own scale)"));
     break;

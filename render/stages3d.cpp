@@ -463,22 +463,7 @@ private:
 
 std::string binding_info(const Snap3& s) {
   std::string info;
-  for (const auto& sp : s.splines) {
-    const char* scheme = sp.scheme == Transfer::Average      ? "average"
-                         : sp.scheme == Transfer::Consistent ? "consistent"
-                                                             : "barycentric";
-    int nmin = 1 << 30, nmax = 0;
-    for (int i = 0; i < sp.W.rows(); ++i)
-      nmin = std::min(nmin, sp.W.offset[i + 1] - sp.W.offset[i]),
-      nmax = std::max(nmax, sp.W.offset[i + 1] - sp.W.offset[i]);
-    if (sp.W.rows() == 0) nmin = 0;
-    if (!info.empty()) info += ";  ";
-    info += sp.name + ": " + std::to_string(sp.p0.cols()) + " points, " + scheme;
-    if (sp.scheme != Transfer::Barycentric) info += " r = " + num(sp.radius) + " m";
-    info += ", " + std::to_string(nmin) + "-" + std::to_string(nmax) + " vertices each";
-    if (sp.fallbacks > 0) info += ", " + std::to_string(sp.fallbacks) + " fallbacks";
-    if (sp.control.empty()) info += " (control polygon not known)";
-  }
+  for (const auto& sp : s.splines) info += (info.empty() ? "" : ";  ") + binding_line(sp);
   return info;
 }
 

@@ -37,6 +37,25 @@ template <int D> double alpha_range(const Snapshot<D>& s) {
   return std::ceil(d * 20 - 1e-9) / 20; // a round range: 0.05, 0.1, 0.15, ...
 }
 
+/// One spline's binding in words for stage a: points, scheme and radius, neighbourhood sizes,
+/// fallbacks ("centre: 41 points, consistent r = 0.03 m, 4-5 vertices each").
+template <int D> std::string binding_line(const SplineSnapshot<D>& sp) {
+  const char* scheme = sp.scheme == Transfer::Average      ? "average"
+                       : sp.scheme == Transfer::Consistent ? "consistent"
+                                                           : "barycentric";
+  int nmin = 1 << 30, nmax = 0;
+  for (int i = 0; i < sp.W.rows(); ++i)
+    nmin = std::min(nmin, sp.W.offset[i + 1] - sp.W.offset[i]),
+    nmax = std::max(nmax, sp.W.offset[i + 1] - sp.W.offset[i]);
+  if (sp.W.rows() == 0) nmin = 0;
+  std::string info = sp.name + ": " + std::to_string(sp.p0.cols()) + " points, " + scheme;
+  if (sp.scheme != Transfer::Barycentric) info += " r = " + num(sp.radius) + " m";
+  info += ", " + std::to_string(nmin) + "-" + std::to_string(nmax) + " vertices each";
+  if (sp.fallbacks > 0) info += ", " + std::to_string(sp.fallbacks) + " fallbacks";
+  if (sp.control.empty()) info += " (control polygon not known)";
+  return info;
+}
+
 /// Viridis (matplotlib), 9 stops: perceptually uniform and colour-blind safe; t in [0, 1].
 Rgb viridis(double t);
 /// The energy colour of density e with the bar's top at emax: viridis of sqrt(e / emax) (the

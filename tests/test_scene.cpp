@@ -450,6 +450,26 @@ TEST_CASE("letters: a pose controller that stops above its tolerance and a snake
             .status == 4);
 }
 
+TEST_CASE("lesson 01 crushed (alpha = 0.1): the inverted elements at the end are a warning") {
+  // The issue's case: the run exited 0 with a crushed bar and no word of its inverted elements.
+  const std::string f = std::string(ACTSPLINE_SOURCE_DIR) + "/lessons/01-contracting-bar/bar.json";
+  const fs::path out = temp_dir() / "crushed";
+  const std::string args =
+      "run " + f + " --set /outputs={} --set /splines/0/activation/keys/1/alpha=0.1 --out " +
+      out.string();
+  const Result r = run_cli(args);
+  CHECK(r.status == 0);
+  const json rep = json::parse(slurp(out / "report.json"));
+  const int inverted = rep["metrics"]["inverted_elements"];
+  REQUIRE(inverted > 0);
+  const std::string w = std::to_string(inverted) + " inverted element(s) at the end of the run";
+  CHECK(rep["warnings"] == json::array({w}));
+  CHECK(r.err.find("actspline: warning: " + f + ": " + w + "\n") != std::string::npos);
+  CHECK(r.out.find(", " + std::to_string(inverted) + " inverted element(s)\n") !=
+        std::string::npos);
+  CHECK(run_cli(args + " --strict").status == 4);
+}
+
 TEST_CASE("a doubtful answer is a warning on the console and in the report") {
   // (1) A spline whose radius catches too few vertices falls back to barycentric transfer; (2) a
   // static solve capped at 1 Newton step on a nonlinear problem stops before converging.
