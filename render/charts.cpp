@@ -140,9 +140,24 @@ void render_chart(const std::vector<Line>& lines, const ChartOptions& o, const s
   plbox(xl.c_str(), 0, 0, yl.c_str(), 0, 0); // grid
   plcol0(1);
   plwidth(1.2 * scale);
-  const std::string xa = std::string("bcnst") + (o.log_x ? "l" : ""),
-                    ya = std::string("bcnstv") + (o.log_y ? "l" : "");
+  // A log axis over less than 1.5 decades would show one or two "10^k" labels: it is labelled
+  // at 1, 2 and 5 times the powers of ten instead, in plain numbers.
+  const bool short_x = o.log_x && rx.hi - rx.lo < 1.5, short_y = o.log_y && ry.hi - ry.lo < 1.5;
+  const std::string xa = std::string("bcst") + (short_x ? "" : "n") + (o.log_x ? "l" : ""),
+                    ya = std::string("bcst") + (short_y ? "" : "nv") + (o.log_y ? "l" : "");
   plbox(xa.c_str(), 0, 0, ya.c_str(), 0, 0);
+  auto short_labels = [](double lo, double hi, const char* side, double disp, double just) {
+    for (int k = int(std::floor(lo)) - 1; k <= int(std::ceil(hi)); ++k)
+      for (double m : {1.0, 2.0, 5.0}) {
+        const double v = std::log10(m) + k;
+        if (v < lo || v > hi) continue;
+        char text[32];
+        std::snprintf(text, sizeof text, "%g", m * std::pow(10.0, k));
+        plmtex(side, disp, (v - lo) / (hi - lo), just, text);
+      }
+  };
+  if (short_x) short_labels(rx.lo, rx.hi, "b", 1.6, 0.5);
+  if (short_y) short_labels(ry.lo, ry.hi, "lv", 0.8, 1.0);
   plschr(0, 1.05 * scale);
   pllab(scaled_label(o.x_label, ex).c_str(), "", o.title.c_str());
   // Log axes' labels (10^k) are narrower than a linear axis's numbers: the label comes closer.
