@@ -46,7 +46,9 @@ std::vector<std::string> figure(const LoadedScene<D>& scene, const std::string& 
   opt.width = req.options.width, opt.height = req.options.height;
   std::vector<std::string> written;
   const std::string ext = render::extension(opt.format);
-  // Named by stage and time, as the figures a run draws (figures/<scene>-<stage>-t<T>s.png).
+  // Named by stage and time, as a run names a figure without a look or camera of its own
+  // (figures/<scene>-<stage>-t<T>s.png): a second call with another --look or --view into the
+  // same --out replaces the file.
   const std::string path =
       base + (req.stage == render::Stage::All ? "fig2" : render::stage_letter(req.stage)) + "-t" +
       render::fmt("%.3f", s.time) + "s" + ext;

@@ -392,6 +392,13 @@ template <int D> void OutputRenderer<D>::finish_frames(json& r, json& ms, json& 
         opt.energy_max = std::max(opt.energy_max, f.energy_density.maxCoeff());
   }
   const render::Stage stage = render::parse_stage(o.frames.stage);
+  // One legend band for every frame (2D), so that the plot area and the view stay put.
+  if constexpr (D == 2)
+    for (size_t i = 0; i < st.frames.size(); ++i)
+      opt.min_band =
+          std::max(opt.min_band,
+                   render::legend_band(i == 0 ? st.frames[0] : restored(st.frames[i], st.frames[0]),
+                                       stage, opt));
   opt.height = render::figure_size(st.frames.front(), stage, opt).second;
   std::vector<std::string> pngs;
   std::vector<double> times;

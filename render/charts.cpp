@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <limits>
 #include <stdexcept>
+#include <vector>
 
 namespace actspline::render {
 
@@ -147,14 +148,17 @@ void render_chart(const std::vector<Line>& lines, const ChartOptions& o, const s
                     ya = std::string("bcst") + (short_y ? "" : "nv") + (o.log_y ? "l" : "");
   plbox(xa.c_str(), 0, 0, ya.c_str(), 0, 0);
   auto short_labels = [](double lo, double hi, const char* side, double disp, double just) {
+    std::vector<double> at;
     for (int k = int(std::floor(lo)) - 1; k <= int(std::ceil(hi)); ++k)
-      for (double m : {1.0, 2.0, 5.0}) {
-        const double v = std::log10(m) + k;
-        if (v < lo || v > hi) continue;
-        char text[32];
-        std::snprintf(text, sizeof text, "%g", m * std::pow(10.0, k));
-        plmtex(side, disp, (v - lo) / (hi - lo), just, text);
-      }
+      for (double m : {1.0, 2.0, 5.0})
+        if (const double v = std::log10(m) + k; v >= lo && v <= hi) at.push_back(v);
+    const bool between = at.size() < 2; // within one step of 1, 2, 5: a fifth and four fifths
+    if (between) at = {lo + 0.2 * (hi - lo), lo + 0.8 * (hi - lo)};
+    for (double v : at) {
+      char text[32];
+      std::snprintf(text, sizeof text, between ? "%.4g" : "%g", std::pow(10.0, v));
+      plmtex(side, disp, (v - lo) / (hi - lo), just, text);
+    }
   };
   if (short_x) short_labels(rx.lo, rx.hi, "b", 1.6, 0.5);
   if (short_y) short_labels(ry.lo, ry.hi, "lv", 0.8, 1.0);

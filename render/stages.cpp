@@ -621,12 +621,16 @@ Layout layout(const Snapshot2& s, Stage stage, const FigureOptions& opt, int W) 
   l.cols = stage != Stage::All ? 1 : col ? 1 : 2;
   l.rows = stage != Stage::All ? 1 : col ? 4 : 2;
   l.pw = double(W) / l.cols;
-  l.band = legend_band(s, stage, opt, l.pw, world_box(s, opt));
+  l.band = std::max(legend_band(s, stage, opt, l.pw, world_box(s, opt)), opt.min_band);
   l.top = stage == Stage::All ? kHeader * metrics(W).t : 0.0;
   return l;
 }
 
 } // namespace
+
+double legend_band(const Snapshot2& s, Stage stage, const FigureOptions& opt) {
+  return layout(s, stage, opt, std::max(opt.width, 64)).band;
+}
 
 std::pair<int, int> figure_size(const Snapshot2& s, Stage stage, const FigureOptions& opt) {
   const int W = std::max(opt.width, 64);
@@ -715,8 +719,14 @@ std::vector<int> distinct_moments(const std::vector<Snapshot2>& all, const Figur
   const int N = int(all.size());
   for (int k = 1; k < N; ++k) {
     if (moved_px(all[k], all[keep.back()]) <= 2.0) {
-      // The last moment replaces its look-alike (the first stays: the start is always shown).
-      if (k == N - 1 && keep.size() > 1) keep.back() = k;
+      // The last moment replaces its look-alike; the first stays (the time-lapse always shows
+      // where it starts and ends, even when nothing moved).
+      if (k == N - 1) {
+        if (keep.size() > 1)
+          keep.back() = k;
+        else
+          keep.push_back(k);
+      }
       continue;
     }
     keep.push_back(k);

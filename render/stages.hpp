@@ -42,6 +42,9 @@ struct FigureOptions {
   /// World box [x0, y0, x1, y1] the panels fit; empty (x1 <= x0): the snapshot's own (rest and
   /// current shape). Frames of one animation share one box, so the camera stays still.
   std::array<double, 4> world{0, 0, 0, 0};
+  /// 2D: the legend band at the foot of each panel is at least this tall [px]. Frames of one
+  /// animation share the tallest (legend_band), so that their plot areas, and views, agree.
+  double min_band = 0;
 
   // ---- 3D figures (ignored in 2D) ----
   Camera camera; ///< one camera for every panel (and every frame of an animation)
@@ -96,9 +99,14 @@ void render_figure(const Snapshot2& s, Stage stage, const FigureOptions& opt,
                    const std::string& path);
 
 /// The moments a time-lapse draws (indices into `moments`): the first, then each one that has
-/// a vertex more than 2 px (at the time-lapse's scale) from the last one kept; the last moment
-/// replaces a look-alike before it. Moments drawn on top of each other cannot be told apart.
+/// a vertex more than 2 px (at the time-lapse's scale with its automatic height) from the last
+/// one kept, and always the last, which replaces a look-alike kept before it (the first only if
+/// nothing else was kept). Moments drawn on top of each other cannot be told apart.
 std::vector<int> distinct_moments(const std::vector<Snapshot2>& moments, const FigureOptions& opt);
+
+/// 2D: the height of the legend band a figure of `s` at `stage` draws with `opt` (at least
+/// opt.min_band).
+double legend_band(const Snapshot2& s, Stage stage, const FigureOptions& opt);
 
 /// A time-lapse (the paper's Figure 3): the moments of one run overlaid in one panel, older ones
 /// fainter, the last drawn in full, with a legend of their times; only distinct_moments() are

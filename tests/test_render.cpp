@@ -293,11 +293,39 @@ TEST_CASE("a time-lapse leaves out moments drawn on top of one it shows, never t
   // moment moves 0 px.
   CHECK(render::distinct_moments({a, b, c}, opt) == std::vector<int>{0, 1, 2});
   CHECK(render::distinct_moments({a, a, b, b, b, c}, opt) == std::vector<int>{0, 2, 5});
-  // Every moment the same: the first is kept, and the last only where it differs.
-  CHECK(render::distinct_moments({a, a, a}, opt) == std::vector<int>{0});
+  // Every moment the same: the first and the last are kept (where it starts and ends).
+  CHECK(render::distinct_moments({a, a, a}, opt) == std::vector<int>{0, 2});
   CHECK(render::distinct_moments({a}, opt) == std::vector<int>{0});
   // Two moments 1 px apart are one; a smaller figure merges more.
   Snapshot<2> nudged = c;
   nudged.x.array() += 1e-5; // 0.01 mm: far below a pixel
   CHECK(render::distinct_moments({a, c, nudged}, opt) == std::vector<int>{0, 2});
+}
+
+TEST_CASE("frames of one animation share one legend band, and so one view") {
+  // A legend whose text wraps to more lines makes a taller band: here a spline renamed with a
+  // long name (stage a's caption names it). With min_band set to the taller one, as
+  // outputs/frames does, both frames map the world to the same pixels.
+  const Run run(0.1);
+  const auto a = run.snap();
+  auto b = a;
+  std::string name;
+  for (int k = 0; k < 40; ++k) name += "centre ";
+  b.splines[0].name = name;
+  render::FigureOptions opt;
+  opt.width = 800;
+  opt.world = {-0.05, -0.1, 1.05, 0.2};
+  const double band_a = render::legend_band(a, render::Stage::Binding, opt),
+               band_b = render::legend_band(b, render::Stage::Binding, opt);
+  MESSAGE("legend bands: ", band_a, " px and ", band_b, " px");
+  REQUIRE(band_b > band_a); // the premise: without a shared band the views would differ
+  CHECK(render::stage_view(a, render::Stage::Binding, opt).scale !=
+        render::stage_view(b, render::Stage::Binding, opt).scale);
+  opt.min_band = band_b;
+  opt.height = render::figure_size(a, render::Stage::Binding, opt).second;
+  const render::View va = render::stage_view(a, render::Stage::Binding, opt),
+                     vb = render::stage_view(b, render::Stage::Binding, opt);
+  CHECK(va.scale == vb.scale);
+  CHECK(va.ox == vb.ox);
+  CHECK(va.oy == vb.oy);
 }
