@@ -116,6 +116,25 @@ Legend::Swatch point_swatch(double u) {
   };
 }
 
+Legend::Swatch control_swatch(double u) {
+  return [=](Canvas& c, double x, double y) {
+    c.move_to(x + 1 * u, y);
+    c.line_to(x + 19 * u, y);
+    c.stroke(hex(0x555555), 1.0, 1.0 * u, false, 4 * u);
+    c.rect(x + 6.5 * u, y - 3.5 * u, 7 * u, 7 * u);
+    c.fill(hex(0x555555), 1.0);
+  };
+}
+
+Legend::Swatch neighbourhood_swatch(double u, bool by_weight) {
+  return [=](Canvas& c, double x, double y) {
+    for (int k = 0; k < 3; ++k) {
+      c.circle(x + 3 * u + 7 * u * k, y, 3.4 * u);
+      c.fill(hex(kPointPalette[k]), by_weight ? 0.15 + 0.375 * k : 0.35);
+    }
+  };
+}
+
 Legend::Widget ruler_widget(const ArrowScale& a, double u) {
   const double k = kRulerSize / 11;
   Legend::Widget w;

@@ -61,6 +61,11 @@ private:
 Legend::Swatch rect_swatch(Rgb fill, double alpha, Rgb edge, double u, double dash = 0);
 /// A spline point: a small white circle with the spline's colour.
 Legend::Swatch point_swatch(double u);
+/// A control point on a dashed control polygon.
+Legend::Swatch control_swatch(double u);
+/// Three neighbourhood vertices in the first point colours: opacity rising as weights do
+/// (`by_weight`), or all at the light opacity of stage c.
+Legend::Swatch neighbourhood_swatch(double u, bool by_weight);
 
 constexpr double kRulerSize = 13; ///< arrow ruler label size (its tick labels: 0.86 of it), x u
 constexpr double kBarSize = 11;   ///< colour bar label size, x u

@@ -346,24 +346,10 @@ Legend stage_legend(const Snapshot2& s, Stage st, const FigureOptions& opt, cons
   switch (st) {
   case Stage::Binding:
     legend.item(point_swatch(t), "spline point");
-    legend.item(
-        [t](Canvas& c, double x, double y) {
-          c.move_to(x + 1 * t, y);
-          c.line_to(x + 19 * t, y);
-          c.stroke(hex(0x555555), 1.0, 1.0 * t, false, 5 * t);
-          c.rect(x + 6.5 * t, y - 3.5 * t, 7 * t, 7 * t);
-          c.fill(hex(0x555555), 1.0);
-        },
-        "control point and control polygon (dashed)");
-    legend.item(
-        [t](Canvas& c, double x, double y) {
-          for (int k = 0; k < 3; ++k) {
-            c.circle(x + 3 * t + 7 * t * k, y, 3.4 * t);
-            c.fill(hex(kPointPalette[k]), 0.15 + 0.375 * k);
-          }
-        },
-        "neighbourhood vertices: one colour per spline point, opacity by weight; the "
-        "containing triangle outlined in the point's colour");
+    legend.item(control_swatch(t), "control point and control polygon (dashed)");
+    legend.item(neighbourhood_swatch(t, true),
+                "neighbourhood vertices: one colour per spline point, opacity by weight; the "
+                "containing triangle outlined in the point's colour");
     if (!s.outlines0.empty())
       legend.item(rect_swatch(hex(0xE8C07A), 1.0, hex(0x8A5A00), t),
                   "rigid bodies where they start (grey: fixed)");

@@ -507,31 +507,14 @@ void Plan::build_legend(double panel_w) {
         "spline and its points at rest; filled: a point whose neighbourhood is shown");
     bool any_control = false;
     for (const auto& sp : s.splines) any_control = any_control || !sp.control.empty();
-    if (any_control)
-      legend.item(
-          [u](Canvas& c, double x, double y) {
-            c.move_to(x + 1 * u, y);
-            c.line_to(x + 19 * u, y);
-            c.stroke(hex(0x555555), 1.0, 1.0 * u, false, 4 * u);
-            c.rect(x + 6.5 * u, y - 3.5 * u, 7 * u, 7 * u);
-            c.fill(hex(0x555555), 1.0);
-          },
-          "control point, - - control polygon");
-    legend.item(
-        [u](Canvas& c, double x, double y) {
-          for (int k = 0; k < 3; ++k) {
-            c.circle(x + 3 * u + 7 * u * k, y, 3.4 * u);
-            c.fill(hex(kPointPalette[k]), 0.15 + 0.375 * k);
-          }
-        },
-        [&] {
-          int total = 0;
-          const int n = count_shown(shown_points(s), &total);
-          return "neighbourhood vertices of " + std::to_string(n) + " of the " +
-                 std::to_string(total) +
-                 " spline points (taken along the spline so that they do not overlap): one "
-                 "colour per point, opacity by weight";
-        }());
+    if (any_control) legend.item(control_swatch(u), "control point, - - control polygon");
+    legend.item(neighbourhood_swatch(u, true), [&] {
+      int total = 0;
+      const int n = count_shown(shown_points(s), &total);
+      return "neighbourhood vertices of " + std::to_string(n) + " of the " + std::to_string(total) +
+             " spline points (taken along the spline so that they do not overlap): one "
+             "colour per point, opacity by weight";
+    }());
     legend.item(
         [u](Canvas& c, double x, double y) {
           c.move_to(x + 3 * u, y + 5 * u);
@@ -564,14 +547,7 @@ void Plan::build_legend(double panel_w) {
     legend.text("vertex force F_act = W^T f (eq. 7), same arrow rule as (b), vertices with "
                 "|F| < f0 = " +
                 num(arrows.f0) + " N left out; sum over all vertices = " + vec3(net) + " N");
-    legend.item(
-        [u](Canvas& c, double x, double y) {
-          for (int k = 0; k < 3; ++k) {
-            c.circle(x + 3 * u + 7 * u * k, y, 3.4 * u);
-            c.fill(hex(kPointPalette[k]), 0.35);
-          }
-        },
-        "neighbourhood vertices (colours of (a))");
+    legend.item(neighbourhood_swatch(u, false), "neighbourhood vertices (colours of (a))");
     legend.item(
         [u](Canvas& c, double x, double y) {
           c.move_to(x + 1 * u, y);
