@@ -134,14 +134,26 @@ double heading(const Simulation<2>& sim, const Snake& s) {
 
 void update_distances(const Simulation<2>& sim, State& st) {
   const auto& x = sim.x();
+  // Each outline's bounding box: no two points of the outlines are closer than their boxes, so
+  // a pair whose boxes are at least both snakes' smallest distance so far apart cannot lower
+  // either and is skipped, and so is a vertex at least that far, or the nearest edge found so
+  // far, from the other's box (the minima are the same as the full search's).
+  std::vector<Eigen::AlignedBox2d> box(st.snakes.size());
+  for (size_t a = 0; a < st.snakes.size(); ++a)
+    for (const auto& e : st.snakes[a].boundary) box[a].extend(x.col(e[0]));
   for (size_t a = 0; a < st.snakes.size(); ++a)
     for (size_t b = 0; b < st.snakes.size(); ++b) {
       if (a == b) continue;
+      const double cutoff = std::max(st.snakes[a].min_distance, st.snakes[b].min_distance);
+      if (std::sqrt(box[a].squaredExteriorDistance(box[b])) >= cutoff) continue;
       // Distance between two outlines: the smallest vertex-to-edge distance either way.
       double d = std::numeric_limits<double>::infinity();
-      for (const auto& ea : st.snakes[a].boundary)
+      for (const auto& ea : st.snakes[a].boundary) {
+        const Vec2 p = x.col(ea[0]);
+        if (std::sqrt(box[b].squaredExteriorDistance(p)) >= std::min(d, cutoff)) continue;
         for (const auto& eb : st.snakes[b].boundary)
-          d = std::min(d, segment_distance(x.col(ea[0]), x.col(eb[0]), x.col(eb[1])));
+          d = std::min(d, segment_distance(p, x.col(eb[0]), x.col(eb[1])));
+      }
       st.snakes[a].min_distance = std::min(st.snakes[a].min_distance, d);
       st.snakes[b].min_distance = std::min(st.snakes[b].min_distance, d);
     }

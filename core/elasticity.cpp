@@ -42,14 +42,6 @@ Elasticity<D>::Elasticity(const Mesh<D>& mesh, const Material& m) : mesh_(&mesh)
 }
 
 template <int D>
-typename Elasticity<D>::S::Mat Elasticity<D>::deformation_gradient(int e, const Points& X) const {
-  const auto& T = mesh_->elements();
-  typename S::Mat F = S::Mat::Zero();
-  for (int k = 0; k <= D; ++k) F += X.col(T(k, e)) * G_[e].col(k).transpose();
-  return F;
-}
-
-template <int D>
 typename Elasticity<D>::S::Mat Elasticity<D>::rotation(const typename S::Mat& F,
                                                        const typename S::Mat* guess) const {
   // The rotation R in SO(D) that maximises tr(R^T F): the polar factor when det F > 0, and the

@@ -105,7 +105,14 @@ public:
   const Mesh<D>& mesh() const { return *mesh_; }
 
   /// F = X_e G^T of element e at X.
-  typename S::Mat deformation_gradient(int e, const Points& X) const;
+  typename S::Mat deformation_gradient(int e, const Points& X) const {
+    // F = sum_k x_k grad N_k^T (inline: every element pass and the friction's axis use it).
+    const auto& T = mesh_->elements();
+    const auto& G = G_[size_t(e)];
+    typename S::Mat F = X.col(T(0, e)) * G.col(0).transpose();
+    for (int k = 1; k <= D; ++k) F.noalias() += X.col(T(k, e)) * G.col(k).transpose();
+    return F;
+  }
   /// The rotation closest to F (polar factor; inversion-safe when det F <= 0): in 2D in closed
   /// form, in 3D by the scaled Newton iteration for the polar factor (Higham 1986; about five
   /// iterations of a 3 x 3 inverse, converged to round-off) and, for det F <= 1e-3 where that

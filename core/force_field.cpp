@@ -54,16 +54,17 @@ void GroundFriction<D>::begin_step(const StepInfo& info, const Points& x, const 
   // volume-weighted mean deformation gradient of its elements.
   const auto& mesh = info.mesh;
   const auto& T = mesh.elements();
-  std::vector<Mat> Fsum(mesh.n_vertices(), Mat::Zero());
+  auto& Fsum = Fsum_; // kept: no allocation in a step
+  Fsum.assign(size_t(mesh.n_vertices()), Mat::Zero());
   for (int e = 0; e < mesh.n_elements(); ++e) {
     const Mat F = mesh.volumes()[e] * info.elasticity.deformation_gradient(e, x);
-    for (int k = 0; k <= D; ++k) Fsum[T(k, e)] += F;
+    for (int k = 0; k <= D; ++k) Fsum[size_t(T(k, e))] += F;
   }
   dissipation_ = 0;
   const double eps2 = opt_.regularize * opt_.regularize;
   for (int i = 0; i < int(vertices_.size()); ++i) {
     const int j = vertices_[i];
-    Vec t = info.elasticity.rotation(Fsum[j]) * opt_.axis.col(j);
+    Vec t = info.elasticity.rotation(Fsum[size_t(j)]) * opt_.axis.col(j);
     // The ground plane's projector P (I in 2D); t is kept in the plane. mu_n acts on the rest of
     // the plane: in 2D n n^T = I - t t^T, in 3D P - t t^T (nothing along up).
     Mat P = Mat::Identity();

@@ -114,9 +114,10 @@ public:
 private:
   Options opt_;
   std::vector<int> vertices_;
-  Eigen::VectorXd load_; // N_j per listed vertex
-  Points axis_;          // current axis per mesh vertex
-  std::vector<Mat> C_;   // frozen damping block per listed vertex
+  Eigen::VectorXd load_;  // N_j per listed vertex
+  Points axis_;           // current axis per mesh vertex
+  std::vector<Mat> C_;    // frozen damping block per listed vertex
+  std::vector<Mat> Fsum_; // begin_step's volume-weighted F sums per vertex (workspace)
   double dissipation_ = 0;
 };
 

@@ -223,7 +223,10 @@ LinearSolver::CgResult LinearSolver::pcg(const Eigen::SparseMatrix<double>& A,
     res.converged = true;
     return res;
   }
-  symmetric_product(A, x, q_);
+  if (groups && groups->count > 0)
+    product_and_coarse_matrix(A, x, q_, *groups);
+  else
+    symmetric_product(A, x, q_);
   r_ = b - q_;
   double rn = r_.norm();
   precondition(r_, z_);
@@ -246,12 +249,40 @@ LinearSolver::CgResult LinearSolver::pcg(const Eigen::SparseMatrix<double>& A,
   }
   res.residual = rn / bn;
   res.converged = rn <= rtol * bn;
-  if (res.converged && groups) coarse_correction(A, *groups, x);
+  if (res.converged && groups) coarse_correction(*groups, x);
   return res;
 }
 
-void LinearSolver::coarse_correction(const Eigen::SparseMatrix<double>& A, const Groups& groups,
-                                     Eigen::VectorXd& x) {
+void LinearSolver::product_and_coarse_matrix(const Eigen::SparseMatrix<double>& A,
+                                             const Eigen::VectorXd& x, Eigen::VectorXd& y,
+                                             const Groups& groups) {
+  // symmetric_product's loop, with each entry also added to its groups' coarse entry.
+  const int* g = groups.of.data();
+  coarse_G_.setZero();
+  y.setZero(A.rows());
+  const int* outer = A.outerIndexPtr();
+  const int* inner = A.innerIndexPtr();
+  const double* v = A.valuePtr();
+  for (int c = 0; c < A.cols(); ++c) {
+    const double xc = x[c];
+    const int gc = g[c];
+    double yc = 0;
+    for (int k = outer[c]; k < outer[c + 1]; ++k) {
+      const int r = inner[k];
+      y[r] += v[k] * xc;
+      const int gr = g[r];
+      if (r != c) {
+        yc += v[k] * x[r];
+        if (gc >= 0 && gr >= 0) coarse_G_(gr, gc) += v[k], coarse_G_(gc, gr) += v[k];
+      } else if (gc >= 0) {
+        coarse_G_(gc, gc) += v[k];
+      }
+    }
+    y[c] += yc;
+  }
+}
+
+void LinearSolver::coarse_correction(const Groups& groups, Eigen::VectorXd& x) {
   // Galerkin on the coarse space of the group indicators 1_g: x += sum_g c_g 1_g with
   // (1_g^T A 1_h) c = 1_g^T r, so that the residual is orthogonal to every 1_g afterwards. The
   // A-norm error can only decrease (a projection onto a subspace); r is CG's recursive residual.
@@ -260,22 +291,10 @@ void LinearSolver::coarse_correction(const Eigen::SparseMatrix<double>& A, const
   const int* g = groups.of.data();
   using Small = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, 6>; // no heap
   using SmallVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 6, 1>;
-  Small G = Small::Zero(k, k);
+  const Small G = coarse_G_.topLeftCorner(k, k); // from pcg's first product with A
   SmallVec s = SmallVec::Zero(k);
-  const int* outer = A.outerIndexPtr();
-  const int* inner = A.innerIndexPtr();
-  const double* v = A.valuePtr();
-  for (int c = 0; c < A.cols(); ++c) {
-    const int gc = g[c];
-    if (gc < 0) continue;
-    s[gc] += r_[c];
-    for (int q = outer[c]; q < outer[c + 1]; ++q) {
-      const int gr = g[inner[q]];
-      if (gr < 0) continue;
-      G(gr, gc) += v[q];
-      if (inner[q] != c) G(gc, gr) += v[q]; // the other triangle
-    }
-  }
+  for (int c = 0; c < int(x.size()); ++c)
+    if (g[c] >= 0) s[g[c]] += r_[c];
   const SmallVec cg = G.ldlt().solve(s);
   for (int i = 0; i < int(x.size()); ++i)
     if (g[i] >= 0) x[i] += cg[g[i]];

@@ -78,13 +78,16 @@ public:
   static void set_blas_threads(int n);
 
 private:
-  void coarse_correction(const Eigen::SparseMatrix<double>& A, const Groups& groups,
-                         Eigen::VectorXd& x);
+  /// G = (1_g^T A 1_h) for the groups, and y = A x, in one pass over A.
+  void product_and_coarse_matrix(const Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& x,
+                                 Eigen::VectorXd& y, const Groups& groups);
+  void coarse_correction(const Groups& groups, Eigen::VectorXd& x);
   struct Impl;
   Kind kind_;
   std::unique_ptr<Impl> impl_;
   bool factored_ = false;
-  Eigen::VectorXd r_, z_, p_, q_, w_; // CG work vectors
+  Eigen::VectorXd r_, z_, p_, q_, w_;    // CG work vectors
+  Eigen::Matrix<double, 6, 6> coarse_G_; // the groups' coarse matrix (top-left count x count)
 };
 
 /// The solver's name as scenes spell it.

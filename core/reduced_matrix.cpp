@@ -1,6 +1,7 @@
 #include "core/reduced_matrix.hpp"
 
 #include <algorithm>
+#include <unordered_map>
 
 namespace actspline {
 
@@ -254,6 +255,53 @@ template <int D> void ReducedMatrix<D>::add_pair(int k, const Mat& M, const Poin
       const double f = upper ? (dj[r] == dl[c] ? 2.0 : 1.0) : 2.0;
       v[s[r * dl.size() + c]] += f * S(r, c);
     }
+}
+
+template <int D>
+int ReducedMatrix<D>::make_group(const std::vector<int>& pair, const std::vector<double>& coef,
+                                 int begin, int end) {
+  const bool upper = storage_ == Storage::Upper;
+  // (slot, entry of M) -> position in the merged list.
+  std::unordered_map<long long, int> seen;
+  for (int e = begin; e < end; ++e) {
+    const auto [j, l] = pairs_[size_t(pair[size_t(e)])];
+    if (u_->offset(j) < 0 || u_->offset(l) < 0) {
+      group_rest_pair_.push_back(pair[size_t(e)]);
+      group_rest_coef_.push_back(coef[size_t(e)]);
+      continue;
+    }
+    const int oj = u_->offset(j), ol = u_->offset(l);
+    const int* sl = &pair_slot_[size_t(pair_slot_off_[size_t(pair[size_t(e)])])];
+    for (int p = 0; p < D; ++p)
+      for (int q = 0; q < D; ++q) {
+        // What add_pair adds: f M(p, q) at slot s; M symmetric, so M(p, q) = M(q, p) and the
+        // entry is named by min/max of (p, q), column-major.
+        const double f = upper ? (oj + p == ol + q ? 2.0 : 1.0) : 2.0;
+        const int slot = sl[p * D + q];
+        const int m = std::min(p, q) + D * std::max(p, q);
+        const long long key = (long long)slot * (D * D) + m;
+        const auto [it, fresh] = seen.try_emplace(key, int(group_slot_.size()));
+        if (fresh) {
+          group_slot_.push_back(slot);
+          group_m_.push_back(m);
+          group_coef_.push_back(f * coef[size_t(e)]);
+        } else {
+          group_coef_[size_t(it->second)] += f * coef[size_t(e)];
+        }
+      }
+  }
+  group_off_.push_back(int(group_slot_.size()));
+  group_rest_off_.push_back(int(group_rest_pair_.size()));
+  return int(group_off_.size()) - 2;
+}
+
+template <int D> void ReducedMatrix<D>::add_group(int g, const Mat& M, const Points& x) {
+  double* v = A_.valuePtr();
+  const double* m = M.data();
+  for (int i = group_off_[size_t(g)]; i < group_off_[size_t(g) + 1]; ++i)
+    v[group_slot_[size_t(i)]] += group_coef_[size_t(i)] * m[group_m_[size_t(i)]];
+  for (int i = group_rest_off_[size_t(g)]; i < group_rest_off_[size_t(g) + 1]; ++i)
+    add_pair(group_rest_pair_[size_t(i)], group_rest_coef_[size_t(i)] * M, x);
 }
 
 template <int D> void ReducedMatrix<D>::add_vertex(int j, const Mat& M, const Points& x) {

@@ -44,6 +44,14 @@ public:
   /// Pair term k (vertices j, k of the constructor's pairs): Upper storage adds M to block (j, k)
   /// and M^T to block (k, j) (a symmetric contribution); Full storage adds 2 M to block (j, k).
   void add_pair(int k, const Mat& M, const Points& x);
+  /// A group of pair terms that share one symmetric M (a spline segment's springs): entries
+  /// (pair[e], coef[e]) for e in [begin, end). Between free vertices every slot the group
+  /// writes receives one entry of M times a constant, so those are merged by slot once, here;
+  /// the others (a bone or fixed vertex) go through add_pair. Returns the group's id.
+  int make_group(const std::vector<int>& pair, const std::vector<double>& coef, int begin, int end);
+  /// Adds coef[e] times pair term pair[e] with M for every entry of group g: the same sum as
+  /// add_pair() entry by entry (M symmetric), in fewer operations.
+  void add_group(int g, const Mat& M, const Points& x);
   /// Vertex block: A_r += P_j^T M P_j (M symmetric).
   void add_vertex(int j, const Mat& M, const Points& x);
   /// A_r(joints, joints) += J (n_joint x n_joint, symmetric).
@@ -80,6 +88,13 @@ private:
   // Pair terms.
   std::vector<std::pair<int, int>> pairs_;
   std::vector<int> pair_slot_off_, pair_slot_;
+  // Groups of pair terms: merged free entries (slot, index of M's entry, coefficient) in
+  // [group_off_[g], group_off_[g+1]), the others (pair, coefficient) in
+  // [group_rest_off_[g], group_rest_off_[g+1]).
+  std::vector<int> group_off_{0}, group_slot_, group_m_;
+  std::vector<double> group_coef_;
+  std::vector<int> group_rest_off_{0}, group_rest_pair_;
+  std::vector<double> group_rest_coef_;
   // Free vertices' diagonal blocks (D x D, column-major; -1 for the mirrored half in Upper).
   std::vector<int> vslot_;
   // Joint-joint block (n_joint x n_joint, column-major) and what bone vertices add to it.

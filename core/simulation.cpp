@@ -423,6 +423,9 @@ template <int D> void Simulation<D>::build_matrix() {
   A_ = std::make_unique<ReducedMatrix<D>>(
       *unknowns_, *mesh_, active_,
       use_lu_ ? ReducedMatrix<D>::Storage::Full : ReducedMatrix<D>::Storage::Upper, pairs);
+  for (auto& sl : spline_slots_)
+    for (size_t i = 0; i + 1 < sl.offset.size(); ++i)
+      sl.group.push_back(A_->make_group(sl.pair, sl.coef, sl.offset[i], sl.offset[i + 1]));
   // CG's coarse space: the free vertices' rigid translations, one group per direction.
   translations_.of.assign(size_t(A_->size()), -1);
   translations_.count = D;
@@ -497,8 +500,7 @@ void Simulation<D>::assemble_rest(const Points& x, double mass_scale, double spl
         const Vec d = p_.col(i + 1) - p_.col(i);
         typename S::Mat H = spline_k * segment_hessian<D>(d, s.coef.l0[i], s.coef.k[i], s.alpha[i]);
         if (s.damped && spline_c != 0) H += spline_c * segment_damping<D>(d, s.coef.c[i]);
-        for (int e = sl.offset[i]; e < sl.offset[i + 1]; ++e)
-          A_->add_pair(sl.pair[e], sl.coef[e] * H, x_);
+        A_->add_group(sl.group[size_t(i)], H, x_);
       }
     }
   }

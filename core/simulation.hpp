@@ -322,6 +322,7 @@ private:
     std::vector<int> offset{0}; // entries of segment i: offset[i] .. offset[i+1]
     std::vector<double> coef;   // 0.5 w_rj b_ck (+1 if r == c else -1)
     std::vector<int> pair;      // pair term of (j, k) in A_
+    std::vector<int> group;     // segment i's entries as one group of A_ (merged by slot)
   };
   std::vector<SplineSlots> spline_slots_;
   LinearSolver solver_;

@@ -125,7 +125,12 @@ void check_lesson(const std::string& name) {
     const json::json_pointer p(pointer);
     REQUIRE_MESSAGE(data.contains(p), "the tool writes no value there");
     const json& value = data.at(p);
-    if (value.is_string()) { // a word the README writes as the tool does ("ok", "failed")
+    if (value.is_string() && c.contains("pattern")) {
+      // A message whose numbers a run cannot reproduce to the digit (a diverging run amplifies
+      // round-off): its form, as a regular expression over the whole message.
+      CHECK(
+          std::regex_match(value.get<std::string>(), std::regex(c["pattern"].get<std::string>())));
+    } else if (value.is_string()) { // a word the README writes as the tool does ("ok", "failed")
       CHECK(value.get<std::string>() == stated);
     } else if (c.contains("below")) {
       CHECK(magnitude(value) <= c["below"].get<double>());
