@@ -196,10 +196,17 @@ void LinearSolver::symmetric_product(const Eigen::SparseMatrix<double>& A, const
   for (int c = 0; c < A.cols(); ++c) {
     const double xc = x[c];
     double yc = 0;
-    for (int k = outer[c]; k < outer[c + 1]; ++k) {
+    int k = outer[c], end = outer[c + 1];
+    // The diagonal entry, where a column has one, is its last (upper) or first (lower): taken
+    // out of the loop, which then has no branch.
+    if (end > k && inner[end - 1] == c)
+      yc = v[--end] * xc;
+    else if (end > k && inner[k] == c)
+      yc = v[k++] * xc;
+    for (; k < end; ++k) {
       const int r = inner[k];
       y[r] += v[k] * xc;
-      if (r != c) yc += v[k] * x[r];
+      yc += v[k] * x[r];
     }
     y[c] += yc;
   }

@@ -477,8 +477,14 @@ void Simulation<D>::assemble_rest(const Points& x, double mass_scale, double spl
   // Reductions through bones use the joint twists of the start of the step, with the positions
   // x_ they belong to; x gives the springs' geometry.
   const int nv = int(x.cols());
-  for (int j = 0; j < nv; ++j)
-    if (mass_[j] > 0) A_->add_vertex(j, (mass_scale * mass_[j]) * S::Mat::Identity(), x_);
+  // Each vertex's block once: its mass and the force fields' stiffness and damping.
+  const bool fields = field_jacobians_ && (field_k != 0 || field_c != 0);
+  for (int j = 0; j < nv; ++j) {
+    if (!(mass_[j] > 0) && !fields) continue;
+    typename S::Mat M = (mass_scale * std::max(mass_[j], 0.0)) * S::Mat::Identity();
+    if (fields) M += field_k * field_K_[j] + field_c * field_C_[j];
+    A_->add_vertex(j, M, x_);
+  }
   if (skeleton_) {
     Eigen::VectorXd unit = Eigen::VectorXd::Zero(unknowns_->n_joint());
     Eigen::MatrixXd Mr = Eigen::MatrixXd::Zero(unit.size(), unit.size());
@@ -504,10 +510,6 @@ void Simulation<D>::assemble_rest(const Points& x, double mass_scale, double spl
       }
     }
   }
-  if (field_jacobians_)
-    for (int j = 0; j < nv; ++j)
-      if (field_k != 0 || field_c != 0)
-        A_->add_vertex(j, field_k * field_K_[j] + field_c * field_C_[j], x_);
   A_->finish();
   timing_.assembly_s += std::chrono::duration<double>(Clock::now() - t0).count();
 }
