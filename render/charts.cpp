@@ -141,9 +141,11 @@ void render_chart(const std::vector<Line>& lines, const ChartOptions& o, const s
   plbox(xl.c_str(), 0, 0, yl.c_str(), 0, 0); // grid
   plcol0(1);
   plwidth(1.2 * scale);
-  // A log axis over less than 1.5 decades would show one or two "10^k" labels: it is labelled
-  // at 1, 2 and 5 times the powers of ten instead, in plain numbers.
-  const bool short_x = o.log_x && rx.hi - rx.lo < 1.5, short_y = o.log_y && ry.hi - ry.lo < 1.5;
+  // A log axis that holds fewer than three powers of ten would show one or two "10^k" labels
+  // (perf3d's 2,000..50,000 tets showed only 10^4): it is labelled at 1, 2 and 5 times the
+  // powers of ten instead, in plain numbers.
+  auto decades = [](const Range& r) { return std::floor(r.hi) - std::ceil(r.lo) + 1; };
+  const bool short_x = o.log_x && decades(rx) < 3, short_y = o.log_y && decades(ry) < 3;
   const std::string xa = std::string("bcst") + (short_x ? "" : "n") + (o.log_x ? "l" : ""),
                     ya = std::string("bcst") + (short_y ? "" : "nv") + (o.log_y ? "l" : "");
   plbox(xa.c_str(), 0, 0, ya.c_str(), 0, 0);
