@@ -263,8 +263,11 @@ LinearSolver::CgResult LinearSolver::pcg(const Eigen::SparseMatrix<double>& A,
 void LinearSolver::product_and_coarse_matrix(const Eigen::SparseMatrix<double>& A,
                                              const Eigen::VectorXd& x, Eigen::VectorXd& y,
                                              const Groups& groups) {
-  // symmetric_product's loop, with each entry also added to its groups' coarse entry.
+  // symmetric_product's loop, with each column's off-diagonal entries also summed by their
+  // rows' group (s[g + 1]; s[0] collects the rows in no group), then added to the column's
+  // group in both triangles: no branch and no long chain of additions per entry.
   const int* g = groups.of.data();
+  const int k = groups.count;
   coarse_G_.setZero();
   y.setZero(A.rows());
   const int* outer = A.outerIndexPtr();
@@ -272,20 +275,25 @@ void LinearSolver::product_and_coarse_matrix(const Eigen::SparseMatrix<double>& 
   const double* v = A.valuePtr();
   for (int c = 0; c < A.cols(); ++c) {
     const double xc = x[c];
-    const int gc = g[c];
-    double yc = 0;
-    for (int k = outer[c]; k < outer[c + 1]; ++k) {
-      const int r = inner[k];
-      y[r] += v[k] * xc;
-      const int gr = g[r];
-      if (r != c) {
-        yc += v[k] * x[r];
-        if (gc >= 0 && gr >= 0) coarse_G_(gr, gc) += v[k], coarse_G_(gc, gr) += v[k];
-      } else if (gc >= 0) {
-        coarse_G_(gc, gc) += v[k];
-      }
+    double yc = 0, diag = 0;
+    double sum[7] = {0, 0, 0, 0, 0, 0, 0};
+    int q = outer[c], end = outer[c + 1];
+    if (end > q && inner[end - 1] == c)
+      diag = v[--end];
+    else if (end > q && inner[q] == c)
+      diag = v[q++];
+    yc = diag * xc;
+    for (; q < end; ++q) {
+      const int r = inner[q];
+      y[r] += v[q] * xc;
+      yc += v[q] * x[r];
+      sum[g[r] + 1] += v[q];
     }
     y[c] += yc;
+    if (const int gc = g[c]; gc >= 0) {
+      coarse_G_(gc, gc) += diag;
+      for (int i = 0; i < k; ++i) coarse_G_(i, gc) += sum[i + 1], coarse_G_(gc, i) += sum[i + 1];
+    }
   }
 }
 
