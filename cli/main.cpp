@@ -358,7 +358,8 @@ int main_checked(int argc, char** argv) {
       "runs into DIR/<lesson>/<name>/ (console.txt, report.json, figures, ...). DIR/index.html\n"
       "shows per lesson its title, idea and a link to its README, and per command its status,\n"
       "warnings, console summary and figures; DIR/course.json says the same for scripts. Most\n"
-      "of the time goes to lesson 04's three 3D arm runs (minutes; --only skips them).\n\n" +
+      "of the time goes to lesson 04's 3D arm runs (about 40 s, the mesh cached; --only skips "
+      "them).\n\n" +
       std::string(kExitStatus));
 
   actspline::bench::Options bopt;
