@@ -144,6 +144,94 @@ TEST_CASE_TEMPLATE("free body, symplectic Euler: angular momentum stays zero wit
 
 namespace {
 
+/// Sum of m_j (a_j x b_j) over the vertices (2D: the z component).
+template <int D>
+typename Skeleton<D>::Ang moment_sum(const Eigen::VectorXd& m, const test::Points<D>& a,
+                                     const test::Points<D>& b) {
+  typename Skeleton<D>::Ang L = Skeleton<D>::Ang::Zero();
+  for (int j = 0; j < int(a.cols()); ++j)
+    L += m[j] * Skeleton<D>::torque(test::Vec<D>(a.col(j)), test::Vec<D>(b.col(j)));
+  return L;
+}
+
+struct AngularDrift {
+  double per_step_error = 0; ///< max over steps of |(L1 - L0) - h sum m v1 x v0|
+  double per_step = 0;       ///< max over steps of |L1 - L0|
+  double final_L = 0;        ///< |L| at the end (L = 0 at the start)
+  bool converged = true;     ///< every step's Newton solve reached its tolerance
+};
+
+/// The free bar with its curved B = W spline under implicit Euler for `seconds`.
+template <int D>
+AngularDrift implicit_angular_drift(double dt, int newton, double seconds, double& ref) {
+  const auto mesh = free_bar<D>();
+  SimulationSpec<D> spec = free_spec<D>(Transfer::Barycentric, Integrator::ImplicitEuler);
+  spec.dt = dt;
+  spec.newton_iterations = newton;
+  spec.newton_tolerance = 1e-10;
+  spec.refactor = SimulationSpec<D>::Refactor::Always; // exact linear solves
+  Simulation<D> sim(mesh, spec);
+  const Eigen::VectorXd& m = sim.elasticity().masses();
+  const double R = mesh->rest().colwise().norm().maxCoeff();
+  AngularDrift d;
+  double speed = 0;
+  const int steps = int(std::lround(seconds / dt));
+  for (int k = 0; k < steps; ++k) {
+    const test::Points<D> v0 = sim.v();
+    const Eigen::VectorXd L0 = sim.angular_momentum();
+    sim.step();
+    if (newton > 1) d.converged = d.converged && sim.last_solve().converged;
+    const Eigen::VectorXd L1 = sim.angular_momentum();
+    const typename Skeleton<D>::Ang predicted = dt * moment_sum<D>(m, sim.v(), v0);
+    d.per_step_error = std::max(d.per_step_error, (L1 - L0 - predicted).norm());
+    d.per_step = std::max(d.per_step, (L1 - L0).norm());
+    speed = std::max(speed, std::sqrt(2 * sim.kinetic_energy() / total_mass(sim)));
+  }
+  d.final_L = sim.angular_momentum().norm();
+  ref = total_mass(sim) * speed * R;
+  return d;
+}
+
+} // namespace
+
+TEST_CASE_TEMPLATE("free body, implicit Euler: a converged step adds h sum m v1 x v0 of angular "
+                   "momentum (and a table of what each dt and Newton count adds)",
+                   T, D2, D3) {
+  // Backward Euler M (v1 - v0) = h f(x1, v1) with x1 = x0 + h v1, and forces without torque
+  // (sum x1 x f = 0: elasticity, springs transferred with B = W, no Rayleigh damping). Since
+  // x1 x v1 = x0 x v1,
+  //   L1 - L0 = sum m (x1 x v1 - x0 x v0) = sum x0 x m (v1 - v0) = h sum (x1 - h v1) x f
+  //           = -h sum v1 x m (v1 - v0) = h sum m v1 x v0,
+  // which is O(h^2 |a| |v|) a step: implicit Euler adds angular momentum even when every step is
+  // solved exactly (symplectic Euler, with sum x0 x f = 0, adds none: the test above). With one
+  // Newton iteration (the default) the step is the linearised one and adds more (the table).
+  constexpr int D = T::value;
+  const double seconds = 0.064;
+  double ref = 0;
+  std::ostringstream table;
+  table << "implicit Euler, free bar (" << D << "D), " << seconds
+        << " s from rest: dt [ms], Newton iterations, max |dL| a step, |L(end)|, |L(end)| / (m v "
+           "R) with v the largest sqrt(2 KE / m) and R the largest lever";
+  for (double dt : {2e-3, 1e-3, 5e-4})
+    for (int newton : {1, 2, 20}) {
+      CAPTURE(dt);
+      CAPTURE(newton);
+      const AngularDrift d = implicit_angular_drift<D>(dt, newton, seconds, ref);
+      table << "\n  " << dt * 1e3 << ", " << newton << ", " << d.per_step << ", " << d.final_L
+            << ", " << d.final_L / ref;
+      // Every configuration: at most 1e-4 m v R over the run (measured at most 4.0e-5, 3D at
+      // dt = 2 ms with one Newton iteration; 2.2e-5 in 2D).
+      CHECK(d.final_L <= 1e-4 * ref);
+      if (newton != 20) continue;
+      REQUIRE(d.converged);
+      // Converged: the identity holds to round-off (measured at most 0.12 of this bound).
+      CHECK(d.per_step_error <= 1e-6 * d.per_step);
+    }
+  MESSAGE(table.str());
+}
+
+namespace {
+
 /// Middle-half strain of the spline of a free bar contracted statically (see the test).
 template <int D>
 double middle_strain(int n_along, int n_across, Transfer scheme, double radius, int n, int& fb) {
