@@ -187,6 +187,19 @@ void LinearSolver::solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
   }
 }
 
+namespace {
+
+// Column c's entries [k, end) of a matrix with one triangle stored, sorted: its diagonal entry,
+// where it has one, is the last (upper) or the first (lower). Returns it (0 without one) and
+// leaves [k, end) to the off-diagonal entries, so that the products' loops need no branch.
+inline double take_diagonal(const int* inner, const double* v, int c, int& k, int& end) {
+  if (end > k && inner[end - 1] == c) return v[--end];
+  if (end > k && inner[k] == c) return v[k++];
+  return 0.0;
+}
+
+} // namespace
+
 void LinearSolver::symmetric_product(const Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& x,
                                      Eigen::VectorXd& y) {
   y.setZero(A.rows());
@@ -197,12 +210,7 @@ void LinearSolver::symmetric_product(const Eigen::SparseMatrix<double>& A, const
     const double xc = x[c];
     double yc = 0;
     int k = outer[c], end = outer[c + 1];
-    // The diagonal entry, where a column has one, is its last (upper) or first (lower): taken
-    // out of the loop, which then has no branch.
-    if (end > k && inner[end - 1] == c)
-      yc = v[--end] * xc;
-    else if (end > k && inner[k] == c)
-      yc = v[k++] * xc;
+    yc = take_diagonal(inner, v, c, k, end) * xc;
     for (; k < end; ++k) {
       const int r = inner[k];
       y[r] += v[k] * xc;
@@ -278,10 +286,7 @@ void LinearSolver::product_and_coarse_matrix(const Eigen::SparseMatrix<double>& 
     double yc = 0, diag = 0;
     double sum[7] = {0, 0, 0, 0, 0, 0, 0};
     int q = outer[c], end = outer[c + 1];
-    if (end > q && inner[end - 1] == c)
-      diag = v[--end];
-    else if (end > q && inner[q] == c)
-      diag = v[q++];
+    diag = take_diagonal(inner, v, c, q, end);
     yc = diag * xc;
     for (; q < end; ++q) {
       const int r = inner[q];
