@@ -235,6 +235,10 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
   const auto t0 = Clock::now();
   auto last_print = t0;
   long unconverged = 0; // static steps whose Newton solve stopped at its iteration cap
+  // Static steps that converged only to the residual's round-off floor, above the tolerance;
+  // the largest relative residual and floor of the static steps.
+  long at_floor = 0, static_steps = 0;
+  double static_worst = 0, static_floor = 0;
   // Implicit steps that iterate Newton to a tolerance (more than one iteration, or the line
   // search) and stopped at integrator/newton_iterations without reaching it. (One iteration is
   // the linearised step by design: no tolerance to miss.)
@@ -251,7 +255,14 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
         control_s += std::chrono::duration<double>(Clock::now() - tc).count();
       }
       sim.step();
-      if (scene.spec.integrator == Integrator::Static && !sim.last_solve().converged) ++unconverged;
+      if (scene.spec.integrator == Integrator::Static) {
+        const auto& ls = sim.last_solve();
+        ++static_steps;
+        if (!ls.converged) ++unconverged;
+        if (ls.converged && ls.at_floor) ++at_floor;
+        static_worst = std::max(static_worst, ls.residual);
+        static_floor = std::max(static_floor, ls.floor);
+      }
       if (newton && !sim.last_solve().converged)
         ++unconverged_newton, worst_newton = std::max(worst_newton, sim.last_solve().residual);
       if (every > 0 && (i + 1) % every == 0) record();
@@ -302,6 +313,14 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
                         {"assembly", tm.assembly_s * per},
                         {"factorization", tm.factor_s * per},
                         {"solve", tm.solve_s * per}}}};
+  if (static_steps > 0)
+    report["solver"]["static"] = {{"steps", static_steps},
+                                  {"converged", static_steps - unconverged},
+                                  {"at_round_off_floor", at_floor},
+                                  {"not_converged", unconverged},
+                                  {"max_residual", static_worst},
+                                  {"max_round_off_floor", static_floor},
+                                  {"tolerance", scene.spec.newton_tolerance}};
   json skipped = json::array();
   for (auto& [what, why] : sim.skipped()) skipped.push_back({{"stage", what}, {"why", why}});
   bool rigid = false;
@@ -336,7 +355,17 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
   if (unconverged > 0)
     warnings.push_back(std::to_string(unconverged) + " static step(s) stopped at " +
                        std::to_string(scene.spec.static_iterations) +
-                       " Newton iterations (integrator/static_iterations) before converging");
+                       " Newton iterations (integrator/static_iterations) before converging "
+                       "(relative residual up to " +
+                       short_number(static_worst) + ", integrator/newton_tolerance = " +
+                       short_number(scene.spec.newton_tolerance) + ")");
+  if (at_floor > 0)
+    warnings.push_back(
+        std::to_string(at_floor) + " static step(s) stopped at their residual's round-off floor " +
+        "(relative residual up to " + short_number(static_worst) + ", floor up to " +
+        short_number(static_floor) +
+        ") above integrator/newton_tolerance = " + short_number(scene.spec.newton_tolerance) +
+        ": forces computed from positions of this size are not more exact than that");
   if (unconverged_newton > 0)
     warnings.push_back(std::to_string(unconverged_newton) + " of " + std::to_string(sim.steps()) +
                        " implicit step(s) stopped at " +

@@ -6,6 +6,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <sstream>
 #include <unordered_map>
 
@@ -923,6 +924,26 @@ template <int D> void Simulation<D>::step_static() {
     return r.norm();
   };
   double rn = residual(x_, b_, false), ref = 0;
+  // The residual's round-off floor: a force computed from absolute positions x carries an error
+  // of about eps K_ii |x_i| per unknown (measured: the residual stagnates at 0.3-0.4 times this
+  // on lesson 01's bar and lesson 08's cylinder). Known once the matrix is assembled.
+  double floor = 0;
+  auto round_off_floor = [&] {
+    const Eigen::SparseMatrix<double>& A = A_->matrix();
+    double sum = 0;
+    for (int j = 0; j < int(x_.cols()); ++j)
+      if (const int o = unknowns_->offset(j); o >= 0)
+        for (int d = 0; d < D; ++d) {
+          // Every diagonal entry is in the pattern; in the upper triangle it ends its column.
+          const int c = o + d;
+          const double Aii = A_->storage() == ReducedMatrix<D>::Storage::Upper
+                                 ? A.valuePtr()[A.outerIndexPtr()[c + 1] - 1]
+                                 : A.coeff(c, c);
+          const double e = Aii * std::abs(x_(d, j));
+          sum += e * e;
+        }
+    return std::numeric_limits<double>::epsilon() * std::sqrt(sum);
+  };
   last_solve_ = {false, 0, 0};
   for (int it = 0;; ++it) {
     // Converged when the residual is small against the applied forces (their W^T f is current).
@@ -933,12 +954,14 @@ template <int D> void Simulation<D>::step_static() {
       for (int b = 0; b < skeleton_->n_bones(); ++b)
         ref += skeleton_->mass(b) * spec_.gravity.norm();
     last_solve_.iterations = it;
-    if (rn <= spec_.newton_tolerance * ref) {
+    if (rn <= std::max(spec_.newton_tolerance * ref, floor)) {
       last_solve_.converged = true;
+      last_solve_.at_floor = rn > spec_.newton_tolerance * ref;
       break;
     }
     if (it == spec_.static_iterations) break;
     residual(x_, b_, true);
+    floor = round_off_floor();
     factorize();
     factor_plain_ = false;
     du_.setZero(b_.size());
@@ -961,6 +984,7 @@ template <int D> void Simulation<D>::step_static() {
     rn = rt;
   }
   last_solve_.residual = rn / ref;
+  last_solve_.floor = floor / ref;
   v_.setZero();
   if (skeleton_)
     for (auto& w : bone_vel_) w.lin.setZero(), w.ang.setZero();

@@ -247,6 +247,12 @@ public:
     bool converged = true;
     int iterations = 0;
     double residual = 0; ///< relative to the forces' scale
+    /// Static solves: the residual's round-off floor, eps |diag A| |x| over the free unknowns
+    /// (forces computed from absolute positions cannot be more exact), relative like residual.
+    double floor = 0;
+    /// Converged at the floor: newton_tolerance asked for less than the floor, and the residual
+    /// reached the floor instead (as exact as double precision allows at these positions).
+    bool at_floor = false;
   };
   const SolveStatus& last_solve() const { return last_solve_; }
   /// (stage or work, reason) pairs for what this scene does not need.

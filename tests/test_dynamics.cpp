@@ -255,6 +255,49 @@ double middle_strain(int n_along, int n_across, Transfer scheme, double radius, 
 
 } // namespace
 
+TEST_CASE_TEMPLATE("static solve: Newton stops at the residual's round-off floor, which grows "
+                   "with the distance from the origin",
+                   T, D2, D3) {
+  // Asked for a relative residual of 1e-14, below what forces computed from absolute positions
+  // allow (about eps K |x|), Newton stops where the residual reaches the floor, before the
+  // iteration cap, and says so (at_floor). The same bar 1000 m from the origin
+  // has a floor about 1000 times higher.
+  constexpr int D = T::value;
+  double floor_at[2] = {0, 0};
+  int i = 0;
+  for (const double shift : {0.0, 1000.0}) {
+    CAPTURE(shift);
+    const auto base = free_bar<D>();
+    test::Points<D> X = base->rest();
+    X.row(0).array() += shift;
+    const auto mesh = std::make_shared<const Mesh<D>>(X, base->elements());
+    SimulationSpec<D> spec;
+    spec.material.youngs = 1e5;
+    spec.material.model = ElasticModel::Corotational;
+    spec.integrator = Integrator::Static;
+    spec.dt = 1;
+    spec.newton_tolerance = 1e-14;
+    spec.static_iterations = 50;
+    const test::Vec<D> a = shift * test::ex<D>(), b = (shift + 1) * test::ex<D>();
+    spec.splines.push_back(
+        spline<D>(test::segment_points<D>(a, b, 20), Transfer::Barycentric, 0.1, 1000, 0, 0.9));
+    Simulation<D> sim(mesh, spec);
+    sim.step();
+    const auto& ls = sim.last_solve();
+    MESSAGE(D, "D, x + ", shift, " m: ", ls.iterations, " Newton iterations, residual ",
+            ls.residual, ", floor ", ls.floor);
+    CHECK(ls.converged);
+    CHECK(ls.at_floor);
+    // Before the cap (measured: 9 and 7 iterations in 2D; 19 in 3D, where the warped
+    // co-rotational tangent converges linearly).
+    CHECK(ls.iterations < spec.static_iterations);
+    CHECK(ls.residual <= ls.floor);
+    CHECK(ls.residual > spec.newton_tolerance);
+    floor_at[i++] = ls.floor;
+  }
+  CHECK(floor_at[1] > 100 * floor_at[0]);
+}
+
 TEST_CASE("contracted free bar (2D): middle-half strain matches the 1D balance") {
   // 1D balance. The spline is n springs in series, k_i = kappa / l0_i, all at alpha = 0.9. In
   // the middle of the bar (away from the ends, Saint-Venant) every spline segment and the bar

@@ -470,6 +470,47 @@ TEST_CASE("lesson 01 crushed (alpha = 0.1): the inverted elements at the end are
   CHECK(run_cli(args + " --strict").status == 4);
 }
 
+TEST_CASE("a static solve asked for more than round-off allows stops at the residual's floor, "
+          "and says so") {
+  // Forces computed from absolute positions carry an error of about eps K |x|: the residual
+  // cannot fall below it. A tolerance of 1e-14 once ran all 50 Newton iterations; now Newton
+  // stops where the residual reaches its floor and warns that the tolerance was not met, while
+  // the default tolerance converges quietly. (tests/test_dynamics.cpp: the floor grows with |x|.)
+  json j = bar();
+  j["integrator"] = json::parse(R"({"type": "static", "dt": 0.1})");
+  j["material"]["model"] = "corotational";
+  j["duration"] = 0.1;
+  for (const double tol : {1e-8, 1e-14}) {
+    CAPTURE(tol);
+    j["integrator"]["newton_tolerance"] = tol;
+    const std::string f = write("floor.json", j.dump());
+    const fs::path out = temp_dir() / "floor";
+    const Result r = run_cli("run " + f + " --out " + out.string());
+    REQUIRE(r.status == 0);
+    const json rep = json::parse(slurp(out / "report.json"));
+    const json& st = rep["solver"]["static"];
+    CHECK(st["converged"] == 1);
+    CHECK(rep["solver"]["newton_iterations"].get<int>() < 50); // before the cap (measured 3)
+    const double floor = st["max_round_off_floor"], res = st["max_residual"];
+    CHECK(floor > 0);
+    if (tol == 1e-14) {
+      // Stopped at the floor, above the tolerance: a warning naming both.
+      CHECK(st["at_round_off_floor"] == 1);
+      CHECK(res <= floor);
+      CHECK(res > tol);
+      REQUIRE(rep["warnings"].size() == 1);
+      const std::string w = rep["warnings"][0];
+      CHECK(w.rfind("1 static step(s) stopped at their residual's round-off floor", 0) == 0);
+      CHECK(r.err.find("actspline: warning: " + f + ": " + w + "\n") != std::string::npos);
+      CHECK(run_cli("run " + f + " --strict --out " + out.string()).status == 4);
+    } else {
+      CHECK(st["at_round_off_floor"] == 0);
+      CHECK(res <= tol);
+      CHECK(rep["warnings"] == json::array());
+    }
+  }
+}
+
 TEST_CASE("a doubtful answer is a warning on the console and in the report") {
   // (1) A spline whose radius catches too few vertices falls back to barycentric transfer; (2) a
   // static solve capped at 1 Newton step on a nonlinear problem stops before converging.
@@ -490,9 +531,18 @@ TEST_CASE("a doubtful answer is a warning on the console and in the report") {
   const std::string w0 = "spline " + name + ": " + std::to_string(fallbacks) +
                          " point(s) fell back to barycentric transfer (no neighbourhood within "
                          "the radius)";
+  // The report's static record: both steps capped, their largest residual in the warning.
+  const json& st = rep["solver"]["static"];
+  CHECK(st["steps"] == 2);
+  CHECK(st["not_converged"] == 2);
+  CHECK(st["converged"] == 0);
+  CHECK(st["max_residual"].get<double>() > 1e-8); // above the tolerance
+  char res[32];
+  std::snprintf(res, sizeof res, "%.3g", st["max_residual"].get<double>());
   const std::string w1 =
       "2 static step(s) stopped at 1 Newton iterations (integrator/static_iterations) before "
-      "converging";
+      "converging (relative residual up to " +
+      std::string(res) + ", integrator/newton_tolerance = 1e-08)";
   CHECK(rep["warnings"] == json::array({w0, w1}));
   CHECK(r.err.find("actspline: warning: " + f + ": " + w0 + "\n") != std::string::npos);
   CHECK(r.err.find("actspline: warning: " + f + ": " + w1 + "\n") != std::string::npos);
