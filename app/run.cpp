@@ -71,6 +71,23 @@ double middle_strain(const typename Simplex<D>::Points& p, const typename Simple
 
 } // namespace
 
+template <int D> json solver_report(const Simulation<D>& sim) {
+  const auto& tm = sim.timing();
+  const double per = sim.steps() > 0 ? 1e3 / double(sim.steps()) : 0.0;
+  return {{"factorizations", tm.factorizations},
+          {"solves", tm.solves},
+          {"newton_iterations", tm.newton_iterations},
+          {"cg_solves", tm.cg_solves},
+          {"cg_iterations", tm.cg_iterations},
+          {"cg_failures", tm.cg_failures},
+          {"limit_solves", tm.limit_solves},
+          {"ms_per_step",
+           {{"elements", tm.elements_s * per},
+            {"assembly", tm.assembly_s * per},
+            {"factorization", tm.factor_s * per},
+            {"solve", tm.solve_s * per}}}};
+}
+
 template <int D> json metrics(const Simulation<D>& sim) {
   json m;
   m["time"] = sim.time();
@@ -301,18 +318,7 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
   if (scene.control) stage_ms["control"] = control_s * per;
   stage_ms["rest"] = std::max(0.0, wall - accounted - control_s - renderer.loop_seconds()) * per;
   report["stage_ms"] = stage_ms;
-  report["solver"] = {{"factorizations", tm.factorizations},
-                      {"solves", tm.solves},
-                      {"newton_iterations", tm.newton_iterations},
-                      {"cg_solves", tm.cg_solves},
-                      {"cg_iterations", tm.cg_iterations},
-                      {"cg_failures", tm.cg_failures},
-                      {"limit_solves", tm.limit_solves},
-                      {"ms_per_step",
-                       {{"elements", tm.elements_s * per},
-                        {"assembly", tm.assembly_s * per},
-                        {"factorization", tm.factor_s * per},
-                        {"solve", tm.solve_s * per}}}};
+  report["solver"] = solver_report(sim);
   if (static_steps > 0)
     report["solver"]["static"] = {{"steps", static_steps},
                                   {"converged", static_steps - unconverged},
@@ -456,6 +462,8 @@ std::string summary(const json& r) {
 
 template json run<2>(const LoadedScene<2>&, const std::string&, const RunOptions&);
 template json run<3>(const LoadedScene<3>&, const std::string&, const RunOptions&);
+template json solver_report<2>(const Simulation<2>&);
+template json solver_report<3>(const Simulation<3>&);
 template json metrics<2>(const Simulation<2>&);
 template json metrics<3>(const Simulation<3>&);
 template json state<2>(const Simulation<2>&);

@@ -51,4 +51,8 @@ template <int D> json metrics(const Simulation<D>& sim);
 /// Positions, velocities and spline points.
 template <int D> json state(const Simulation<D>& sim);
 
+/// The solver's counts (factorisations, solves, Newton and CG iterations, ...) and the mean ms
+/// per step of the integrate stage's sub-stages: report.json's "solver".
+template <int D> json solver_report(const Simulation<D>& sim);
+
 } // namespace actspline::app

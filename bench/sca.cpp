@@ -18,23 +18,6 @@ using bench::json;
 
 namespace {
 
-// The solver's counts and the integrate stage's sub-stage times (mean ms per step).
-json solver_json(const Simulation<2>& sim) {
-  const auto& t = sim.timing();
-  const double n = std::max<double>(1, double(sim.steps()));
-  return {{"factorizations", t.factorizations},
-          {"solves", t.solves},
-          {"newton_iterations", t.newton_iterations},
-          {"cg_solves", t.cg_solves},
-          {"cg_iterations", t.cg_iterations},
-          {"cg_failures", t.cg_failures},
-          {"mean_ms",
-           {{"elements", 1e3 * t.elements_s / n},
-            {"assembly", 1e3 * t.assembly_s / n},
-            {"factor", 1e3 * t.factor_s / n},
-            {"solve", 1e3 * t.solve_s / n}}}};
-}
-
 json run_sca(const bench::Options& opt) {
   const std::string file = opt.source_dir + "/lessons/03-sca-snakes/sca.json";
   json j = app::read_json(file);
@@ -74,7 +57,7 @@ json run_sca(const bench::Options& opt) {
             {"step_ms", bench::to_json(bench::quartiles(step_ms))},
             {"stage_ms", stages},
             {"factorizations", sim.timing().factorizations},
-            {"solver", solver_json(sim)},
+            {"solver", app::solver_report(sim)},
             {"letters", letters}};
   bench::write_json(opt, "sca.json", r);
   bench::progress(opt, "sca: " + std::to_string(simulated) + " s simulated in " +

@@ -208,9 +208,8 @@ void LinearSolver::symmetric_product(const Eigen::SparseMatrix<double>& A, const
   const double* v = A.valuePtr();
   for (int c = 0; c < A.cols(); ++c) {
     const double xc = x[c];
-    double yc = 0;
     int k = outer[c], end = outer[c + 1];
-    yc = take_diagonal(inner, v, c, k, end) * xc;
+    double yc = take_diagonal(inner, v, c, k, end) * xc;
     for (; k < end; ++k) {
       const int r = inner[k];
       y[r] += v[k] * xc;
@@ -283,11 +282,10 @@ void LinearSolver::product_and_coarse_matrix(const Eigen::SparseMatrix<double>& 
   const double* v = A.valuePtr();
   for (int c = 0; c < A.cols(); ++c) {
     const double xc = x[c];
-    double yc = 0, diag = 0;
     double sum[7] = {0, 0, 0, 0, 0, 0, 0};
     int q = outer[c], end = outer[c + 1];
-    diag = take_diagonal(inner, v, c, q, end);
-    yc = diag * xc;
+    const double diag = take_diagonal(inner, v, c, q, end);
+    double yc = diag * xc;
     for (; q < end; ++q) {
       const int r = inner[q];
       y[r] += v[q] * xc;

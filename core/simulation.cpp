@@ -392,9 +392,15 @@ template <int D> void Simulation<D>::build_matrix() {
   std::vector<std::pair<int, int>> pairs;
   std::unordered_map<long long, int> pair_of;
   std::unordered_map<int, int> entry_of; // pair term -> entry of the current segment
-  spline_slots_.clear();
+  // Per spline and segment: the (coefficient, pair term) entries of W^T H B.
+  struct Entries {
+    std::vector<int> offset{0}; // entries of segment i: offset[i] .. offset[i+1]
+    std::vector<double> coef;   // 0.5 w_rj b_ck (+1 if r == c else -1)
+    std::vector<int> pair;      // pair term of (j, k) in A_
+  };
+  std::vector<Entries> entries;
   for (const auto& s : splines_) {
-    SplineSlots sl;
+    Entries sl;
     const auto& [W, B] = jacobian_operators(s);
     for (int i = 0; i + 1 < B.rows(); ++i) {
       for (int r = i; r <= i + 1; ++r)
@@ -419,14 +425,18 @@ template <int D> void Simulation<D>::build_matrix() {
       sl.offset.push_back(int(sl.coef.size()));
       entry_of.clear();
     }
-    spline_slots_.push_back(std::move(sl));
+    entries.push_back(std::move(sl));
   }
   A_ = std::make_unique<ReducedMatrix<D>>(
       *unknowns_, *mesh_, active_,
       use_lu_ ? ReducedMatrix<D>::Storage::Full : ReducedMatrix<D>::Storage::Upper, pairs);
-  for (auto& sl : spline_slots_)
+  spline_groups_.assign(entries.size(), {});
+  for (size_t si = 0; si < entries.size(); ++si) {
+    const Entries& sl = entries[si];
     for (size_t i = 0; i + 1 < sl.offset.size(); ++i)
-      sl.group.push_back(A_->make_group(sl.pair, sl.coef, sl.offset[i], sl.offset[i + 1]));
+      spline_groups_[si].push_back(
+          A_->make_group(sl.pair, sl.coef, sl.offset[i], sl.offset[i + 1]));
+  }
   // CG's coarse space: the free vertices' rigid translations, one group per direction.
   translations_.of.assign(size_t(A_->size()), -1);
   translations_.count = D;
@@ -482,7 +492,7 @@ void Simulation<D>::assemble_rest(const Points& x, double mass_scale, double spl
   const bool fields = field_jacobians_ && (field_k != 0 || field_c != 0);
   for (int j = 0; j < nv; ++j) {
     if (!(mass_[j] > 0) && !fields) continue;
-    typename S::Mat M = (mass_scale * std::max(mass_[j], 0.0)) * S::Mat::Identity();
+    typename S::Mat M = (mass_scale * mass_[j]) * S::Mat::Identity();
     if (fields) M += field_k * field_K_[j] + field_c * field_C_[j];
     A_->add_vertex(j, M, x_);
   }
@@ -501,13 +511,13 @@ void Simulation<D>::assemble_rest(const Points& x, double mass_scale, double spl
     for (size_t si = 0; si < splines_.size(); ++si) {
       const auto& s = splines_[si];
       if (!s.active) continue;
-      const auto& sl = spline_slots_[si];
+      const auto& groups = spline_groups_[si];
       s.binding.positions(x, p_); // the segment geometry is always that of the true spline
       for (int i = 0; i + 1 < int(p_.cols()); ++i) {
         const Vec d = p_.col(i + 1) - p_.col(i);
         typename S::Mat H = spline_k * segment_hessian<D>(d, s.coef.l0[i], s.coef.k[i], s.alpha[i]);
         if (s.damped && spline_c != 0) H += spline_c * segment_damping<D>(d, s.coef.c[i]);
-        A_->add_group(sl.group[size_t(i)], H, x_);
+        A_->add_group(groups[size_t(i)], H, x_);
       }
     }
   }
@@ -934,12 +944,7 @@ template <int D> void Simulation<D>::step_static() {
     for (int j = 0; j < int(x_.cols()); ++j)
       if (const int o = unknowns_->offset(j); o >= 0)
         for (int d = 0; d < D; ++d) {
-          // Every diagonal entry is in the pattern; in the upper triangle it ends its column.
-          const int c = o + d;
-          const double Aii = A_->storage() == ReducedMatrix<D>::Storage::Upper
-                                 ? A.valuePtr()[A.outerIndexPtr()[c + 1] - 1]
-                                 : A.coeff(c, c);
-          const double e = Aii * std::abs(x_(d, j));
+          const double e = A.coeff(o + d, o + d) * std::abs(x_(d, j));
           sum += e * e;
         }
     return std::numeric_limits<double>::epsilon() * std::sqrt(sum);

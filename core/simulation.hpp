@@ -323,14 +323,9 @@ private:
 
   // Implicit solver state.
   std::unique_ptr<ReducedMatrix<D>> A_;
-  // Per spline and segment: the (coefficient, pair term) entries of W^T H B, see assemble.
-  struct SplineSlots {
-    std::vector<int> offset{0}; // entries of segment i: offset[i] .. offset[i+1]
-    std::vector<double> coef;   // 0.5 w_rj b_ck (+1 if r == c else -1)
-    std::vector<int> pair;      // pair term of (j, k) in A_
-    std::vector<int> group;     // segment i's entries as one group of A_ (merged by slot)
-  };
-  std::vector<SplineSlots> spline_slots_;
+  // Per spline and segment: its group of pair terms in A_ (the entries of W^T H B, merged by
+  // slot; see build_matrix and assemble_rest).
+  std::vector<std::vector<int>> spline_groups_;
   LinearSolver solver_;
   LinearSolver::Groups translations_; // CG's coarse space (momentum to round-off)
   // The linear model's stiffness over all vertices (upper triangle; built on first use) and
