@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 
 namespace actspline {
@@ -12,8 +13,20 @@ Spline<D>::Spline(std::vector<Vec> control_points, Basis basis)
   if (g_.size() < 2) throw Error("a spline needs at least 2 control points");
   for (auto& g : g_)
     if (!g.allFinite()) throw Error("a spline control point is not finite");
+  // The arc-length quadrature needs |p'| and its tolerance (1e-13 of the polygon's length) to be
+  // normal doubles: beyond 1e100 the squared norms overflow to inf (and inf - inf is NaN), below
+  // 1e-100 the tolerance nears the subnormal range. A fuzz finding: +-1e308 never returned.
+  double largest = 0;
+  for (const auto& g : g_) largest = std::max(largest, g.cwiseAbs().maxCoeff());
   for (size_t k = 1; k < g_.size(); ++k) polygon_length_ += (g_[k] - g_[k - 1]).norm();
   for (const auto& g : g_) reach_ = std::max(reach_, g.norm());
+  if (largest > 1e100 || (polygon_length_ > 0 && polygon_length_ < 1e-100)) {
+    char got[96];
+    std::snprintf(got, sizeof got, " (largest %.3g, length %.3g)", largest, polygon_length_);
+    throw Error("a spline's control points must have coordinates within +-1e100 and a polygon at "
+                "least 1e-100 long" +
+                std::string(got));
+  }
   if (basis_ == Basis::BSpline) {
     const int K = int(g_.size());
     degree_ = std::min(3, K - 1);
@@ -207,8 +220,15 @@ template <int D> double Spline<D>::arc(double u0, double u1) const {
   // 2^40 rule evaluations). Both lengths are the constructor's (arc() is called O(n) times).
   const double tol = std::max(1e-13 * polygon_length_, 16 * std::numeric_limits<double>::epsilon() *
                                                            double(pieces) * reach_);
+  // A budget of rule evaluations, far above what the cusp case needs (two intervals a level to
+  // depth 40 in each place where |p'| nearly vanishes): a curve that exhausts it is refused
+  // rather than summed for ever.
+  long budget = 64L * sub + 4096;
   auto adapt = [&](auto&& self, double lo, double hi, double whole, int depth) -> double {
     const double mid = 0.5 * (lo + hi), left = rule(lo, mid), right = rule(mid, hi);
+    if ((budget -= 2) < 0)
+      throw Error("a spline's arc length did not converge in " + std::to_string(64L * sub + 4096) +
+                  " quadrature rules (its speed |p'| is not resolved)");
     if (depth >= 40 || std::abs(left + right - whole) <= tol * (hi - lo)) return left + right;
     return self(self, lo, mid, left, depth + 1) + self(self, mid, hi, right, depth + 1);
   };

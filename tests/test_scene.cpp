@@ -151,6 +151,16 @@ TEST_CASE("a spline outside the mesh names the spline and the point") {
   CHECK(error_of(j) == "");
 }
 
+TEST_CASE("a spline of 1e308-m control points is refused with its pointer (a fuzz finding)") {
+  // The differences of such points overflow; their arc length was summed without end.
+  json j = bar();
+  j["splines"][0].erase("body");
+  j["splines"][0]["control_points"] = json::parse("[[0.5, 0.0], [1e308, 0.0], [-1e308, 1e308]]");
+  CHECK(error_of(j) == "scene.json: /splines/0: a spline's control points must have coordinates "
+                       "within +-1e100 and a polygon at least 1e-100 long (largest 1e+308, "
+                       "length inf)");
+}
+
 TEST_CASE("an inverted inline element is rejected with its index") {
   json j = bar();
   j["mesh"] = json::parse(R"({"type": "inline",

@@ -319,3 +319,17 @@ TEST_CASE("8000 collinear control points: sampled evenly, in bounded time") {
     CHECK(worst <= 1e-8);
   }
 }
+
+TEST_CASE("control points at the ends of the double range: a one-line error, not an endless sum") {
+  // A fuzz finding: control points of +-1e308 are finite, but their differences overflow, so
+  // the speed |p'| is inf and the quadrature's test inf - inf is NaN: every interval halved to
+  // depth 40 (2^40 rule evaluations). At the other end, a polygon 1e-120 long would have a
+  // tolerance of 1e-133, whose squares are subnormal. Both are refused where the spline is made.
+  for (double big : {1e308, 1e300}) {
+    CAPTURE(big);
+    CHECK_THROWS_WITH_AS(Spline<2>({{0, 0}, {big, 0}, {-big, big}}, Basis::CatmullRom),
+                         doctest::Contains("within +-1e100"), Error);
+  }
+  CHECK_THROWS_WITH_AS(Spline<2>({{0, 0}, {1e-120, 0}, {0, 1e-120}}, Basis::CatmullRom),
+                       doctest::Contains("within +-1e100"), Error);
+}
