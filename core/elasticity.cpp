@@ -42,19 +42,13 @@ Elasticity<D>::Elasticity(const Mesh<D>& mesh, const Material& m) : mesh_(&mesh)
 }
 
 template <int D>
-typename Elasticity<D>::S::Mat Elasticity<D>::rotation(const typename S::Mat& F,
-                                                       const typename S::Mat* guess) const {
-  // The rotation R in SO(D) that maximises tr(R^T F): the polar factor when det F > 0, and the
+typename Elasticity<D>::S::Mat Elasticity<D>::rotation_3d(const typename S::Mat& F,
+                                                          const typename S::Mat* guess) const {
+  // The rotation R in SO(3) that maximises tr(R^T F): the polar factor when det F > 0, and the
   // inversion-safe choice (reflection moved to the smallest singular value) when det F <= 0.
+  // (2D: in closed form, inline in the header; this is not called there.)
   if constexpr (D == 2) {
-    // R = [c -s; s c] maximises c (F00 + F11) + s (F10 - F01): (c, s) is that vector
-    // normalised (no trigonometry); F = 0 gives the identity.
-    const double a = F(0, 0) + F(1, 1), b = F(1, 0) - F(0, 1);
-    const double n = std::sqrt(a * a + b * b);
-    const double c = n > 0 ? a / n : 1.0, s = n > 0 ? b / n : 0.0;
-    typename S::Mat R;
-    R << c, -s, s, c;
-    return R;
+    return rotation(F, guess);
   } else {
     // Newton's iteration for the polar factor, X <- (g X + X^-T / g) / 2 (Higham 1986): it
     // converges quadratically for det F > 0; X^-T = cof(X) / det X. Started from F turned back
@@ -249,6 +243,77 @@ void Elasticity<D>::pass(const Points& X, const std::vector<int>& elements, cons
       for (int a = 0; a <= D; ++a) out.forces->col(T(a, elements[k])) += f.col(a);
     if (out.stiffness) out.stiffness(k, K);
   };
+  if constexpr (D == 2) {
+    // The 2D co-rotational element on one thread, with nothing but forces, stiffness and
+    // rotations asked for (the implicit step's pass): the same formulas as evaluate() and
+    // blocks(), in scalars. The rotations of all elements come first, in their own loop, so
+    // that the square roots and divisions of consecutive elements overlap; then each element's
+    // stress, forces and blocks. (bench sca: the element stage went from 0.054 to ... ms a step.)
+    if (model_ == ElasticModel::Corotational && out.rotations && !kv && !out.energy &&
+        (out.threads <= 1 || !out.work || n < 4 * out.threads)) {
+      for (int k = 0; k < n; ++k) {
+        const int e = elements[k];
+        const auto& G = G_[size_t(e)];
+        const auto x0 = X.col(T(0, e)), x1 = X.col(T(1, e)), x2 = X.col(T(2, e));
+        const double F00 = x0[0] * G(0, 0) + x1[0] * G(0, 1) + x2[0] * G(0, 2);
+        const double F01 = x0[0] * G(1, 0) + x1[0] * G(1, 1) + x2[0] * G(1, 2);
+        const double F10 = x0[1] * G(0, 0) + x1[1] * G(0, 1) + x2[1] * G(0, 2);
+        const double F11 = x0[1] * G(1, 0) + x1[1] * G(1, 1) + x2[1] * G(1, 2);
+        const double a = F00 + F11, b = F10 - F01, nn = std::sqrt(a * a + b * b);
+        const double c = nn > 0 ? a / nn : 1.0, sn = nn > 0 ? b / nn : 0.0;
+        auto& R = out.rotations[k];
+        R(0, 0) = c, R(0, 1) = -sn, R(1, 0) = sn, R(1, 1) = c;
+        // Keep F's symmetric-part inputs for the second loop in the rotation's spare storage?
+        // (No: F is recomputed there; it is 12 multiply-adds.)
+      }
+      typename S::Blocks K;
+      for (int k = 0; k < n; ++k) {
+        const int e = elements[k];
+        const auto& G = G_[size_t(e)];
+        const double w = w_[size_t(e)];
+        const auto x0 = X.col(T(0, e)), x1 = X.col(T(1, e)), x2 = X.col(T(2, e));
+        const double F00 = x0[0] * G(0, 0) + x1[0] * G(0, 1) + x2[0] * G(0, 2);
+        const double F01 = x0[0] * G(1, 0) + x1[0] * G(1, 1) + x2[0] * G(1, 2);
+        const double F10 = x0[1] * G(0, 0) + x1[1] * G(0, 1) + x2[1] * G(0, 2);
+        const double F11 = x0[1] * G(1, 0) + x1[1] * G(1, 1) + x2[1] * G(1, 2);
+        const auto& R = out.rotations[k];
+        const double c = R(0, 0), sn = R(1, 0);
+        // eps = sym(R^T F) - I; P = R (2 mu eps + lambda tr(eps) I).
+        const double e00 = c * F00 + sn * F10 - 1, e11 = -sn * F01 + c * F11 - 1;
+        const double e01 = 0.5 * ((c * F01 + sn * F11) + (-sn * F00 + c * F10));
+        const double tr = e00 + e11;
+        const double S00 = 2 * mu_ * e00 + lambda_ * tr, S11 = 2 * mu_ * e11 + lambda_ * tr;
+        const double S01 = 2 * mu_ * e01;
+        const double P00 = c * S00 - sn * S01, P01 = c * S01 - sn * S11;
+        const double P10 = sn * S00 + c * S01, P11 = sn * S01 + c * S11;
+        if (out.forces)
+          for (int q = 0; q <= 2; ++q) {
+            const double g0 = G(0, q), g1 = G(1, q);
+            auto fq = out.forces->col(T(q, e));
+            fq[0] -= w * (P00 * g0 + P01 * g1);
+            fq[1] -= w * (P10 * g0 + P11 * g1);
+          }
+        if (out.stiffness) {
+          // R K_ab R^T = w (lambda r_a r_b^T + mu r_b r_a^T + mu (g_a . g_b) I), r = R g.
+          double r[2][3];
+          for (int q = 0; q <= 2; ++q)
+            r[0][q] = c * G(0, q) - sn * G(1, q), r[1][q] = sn * G(0, q) + c * G(1, q);
+          const double wl = w * lambda_, wm = w * mu_;
+          for (int qa = 0; qa <= 2; ++qa)
+            for (int qb = 0; qb <= qa; ++qb) {
+              typename S::Mat& Kab = K[S::block(qa, qb)];
+              const double gg = wm * (G(0, qa) * G(0, qb) + G(1, qa) * G(1, qb));
+              for (int i = 0; i < 2; ++i)
+                for (int j = 0; j < 2; ++j)
+                  Kab(i, j) = wl * r[i][qa] * r[j][qb] + wm * r[i][qb] * r[j][qa];
+              Kab(0, 0) += gg, Kab(1, 1) += gg;
+            }
+          out.stiffness(k, K);
+        }
+      }
+      return;
+    }
+  }
   if (out.threads <= 1 || !out.work || n < 4 * out.threads) {
     Local L;
     typename S::Blocks K{}; // (read only when computed)

@@ -119,12 +119,28 @@ public:
   /// converges to a reflection or slowly, by the SVD with the reflection moved to the smallest
   /// singular value.
   /// `guess`, if given, is a rotation near the answer (the element's at the last pass).
-  typename S::Mat rotation(const typename S::Mat& F, const typename S::Mat* guess = nullptr) const;
+  typename S::Mat rotation(const typename S::Mat& F, const typename S::Mat* guess = nullptr) const {
+    if constexpr (D == 2) {
+      // R = [c -s; s c] maximises c (F00 + F11) + s (F10 - F01): (c, s) is that vector
+      // normalised (no trigonometry); F = 0 gives the identity. (Inline: the warp and the
+      // friction take one per vertex.)
+      (void)guess;
+      const double a = F(0, 0) + F(1, 1), b = F(1, 0) - F(0, 1);
+      const double n = std::sqrt(a * a + b * b);
+      const double c = n > 0 ? a / n : 1.0, s = n > 0 ? b / n : 0.0;
+      typename S::Mat R;
+      R << c, -s, s, c;
+      return R;
+    } else {
+      return rotation_3d(F, guess);
+    }
+  }
 
   /// 0 .. #E - 1, for pass() over every element.
   const std::vector<int>& all_elements() const;
 
 private:
+  typename S::Mat rotation_3d(const typename S::Mat& F, const typename S::Mat* guess) const;
   struct Local;
   void evaluate(int e, const Points& X, bool hessian, Local& L,
                 const typename S::Mat* guess = nullptr) const;

@@ -60,9 +60,35 @@ void GroundFriction<D>::begin_step(const StepInfo& info, const Points& x, const 
     const Mat F = mesh.volumes()[e] * info.elasticity.deformation_gradient(e, x);
     for (int k = 0; k <= D; ++k) Fsum[size_t(T(k, e))] += F;
   }
-  dissipation_ = 0;
+  double dissipation = 0; // (a local: the member would be summed through memory)
   const double eps2 = opt_.regularize * opt_.regularize;
-  for (int i = 0; i < int(vertices_.size()); ++i) {
+  const int nf = int(vertices_.size());
+  if constexpr (D == 2) {
+    // The same in 2D, written out: t = R a is a unit vector already (a rotation of the unit
+    // rest axis), and A = mu_n I + (mu_t - mu_n) t t^T. One square root and one division for
+    // R and as many for the speed, per vertex (they bound this loop).
+    const int* vs = vertices_.data();
+    const double mu_n = opt_.mu_normal, dmu = opt_.mu_axial - opt_.mu_normal;
+    for (int i = 0; i < nf; ++i) {
+      const int j = vs[i];
+      const Mat& F = Fsum[size_t(j)];
+      const double a = F(0, 0) + F(1, 1), b = F(1, 0) - F(0, 1), n2 = a * a + b * b;
+      const double inv = n2 > 0 ? 1 / std::sqrt(n2) : 0.0;
+      const double c = n2 > 0 ? a * inv : 1.0, sn = b * inv;
+      const double ax = opt_.axis(0, j), ay = opt_.axis(1, j);
+      const double tx = c * ax - sn * ay, ty = sn * ax + c * ay;
+      axis_(0, j) = tx, axis_(1, j) = ty;
+      const double vx = v(0, j), vy = v(1, j);
+      const double k = load_[i] / std::sqrt(vx * vx + vy * vy + eps2);
+      Mat& C = C_[size_t(i)];
+      C(0, 0) = k * (mu_n + dmu * tx * tx), C(1, 1) = k * (mu_n + dmu * ty * ty);
+      C(0, 1) = C(1, 0) = k * dmu * tx * ty;
+      dissipation += vx * (C(0, 0) * vx + C(0, 1) * vy) + vy * (C(1, 0) * vx + C(1, 1) * vy);
+    }
+    dissipation_ = dissipation;
+    return;
+  }
+  for (int i = 0; i < nf; ++i) {
     const int j = vertices_[i];
     Vec t = info.elasticity.rotation(Fsum[size_t(j)]) * opt_.axis.col(j);
     // The ground plane's projector P (I in 2D); t is kept in the plane. mu_n acts on the rest of
@@ -80,8 +106,9 @@ void GroundFriction<D>::begin_step(const StepInfo& info, const Points& x, const 
     const Mat A = opt_.mu_axial * tt + opt_.mu_normal * (P - tt);
     // The sliding speed is the speed on the ground (all of |v| in 2D).
     C_[i] = (load_[i] / std::sqrt((P * v.col(j)).squaredNorm() + eps2)) * A;
-    dissipation_ += v.col(j).dot(C_[i] * v.col(j));
+    dissipation += v.col(j).dot(C_[i] * v.col(j));
   }
+  dissipation_ = dissipation;
 }
 
 template <int D>

@@ -267,6 +267,48 @@ LinearSolver::CgResult LinearSolver::pcg(const Eigen::SparseMatrix<double>& A,
   return res;
 }
 
+void LinearSolver::Groups::update() {
+  periodic = count == 2 || count == 3;
+  for (int i = 0; periodic && i < int(of.size()); ++i) periodic = of[size_t(i)] == i % count;
+}
+
+namespace {
+
+// product_and_coarse_matrix for periodic groups (row r in group r % K): the sums by group are K
+// registers, each entry added to its own with a select (no indexed store, so no chain of
+// store-to-load forwarding through memory from one entry to the next).
+template <int K>
+void periodic_product_and_coarse(const Eigen::SparseMatrix<double>& A, const Eigen::VectorXd& x,
+                                 Eigen::VectorXd& y, Eigen::Matrix<double, 6, 6>& G) {
+  const int* outer = A.outerIndexPtr();
+  const int* inner = A.innerIndexPtr();
+  const double* v = A.valuePtr();
+  for (int c = 0; c < A.cols(); ++c) {
+    const double xc = x[c];
+    double sum[K] = {};
+    int q = outer[c], end = outer[c + 1];
+    const double diag = take_diagonal(inner, v, c, q, end);
+    double yc = diag * xc;
+    double total = 0;
+    for (; q < end; ++q) {
+      const int r = inner[q];
+      y[r] += v[q] * xc;
+      yc += v[q] * x[r];
+      total += v[q];
+      const unsigned m = unsigned(r) % K;
+      for (int i = 1; i < K; ++i) sum[i] += m == unsigned(i) ? v[q] : 0.0;
+    }
+    sum[0] = total;
+    for (int i = 1; i < K; ++i) sum[0] -= sum[i];
+    y[c] += yc;
+    const int gc = c % K;
+    G(gc, gc) += diag;
+    for (int i = 0; i < K; ++i) G(i, gc) += sum[i], G(gc, i) += sum[i];
+  }
+}
+
+} // namespace
+
 void LinearSolver::product_and_coarse_matrix(const Eigen::SparseMatrix<double>& A,
                                              const Eigen::VectorXd& x, Eigen::VectorXd& y,
                                              const Groups& groups) {
@@ -277,6 +319,8 @@ void LinearSolver::product_and_coarse_matrix(const Eigen::SparseMatrix<double>& 
   const int k = groups.count;
   coarse_G_.setZero();
   y.setZero(A.rows());
+  if (groups.periodic && k == 2) return periodic_product_and_coarse<2>(A, x, y, coarse_G_);
+  if (groups.periodic && k == 3) return periodic_product_and_coarse<3>(A, x, y, coarse_G_);
   const int* outer = A.outerIndexPtr();
   const int* inner = A.innerIndexPtr();
   const double* v = A.valuePtr();

@@ -55,6 +55,11 @@ public:
   struct Groups {
     std::vector<int> of;
     int count = 0;
+    /// of[i] == i % count for every i (every unknown a vertex's, D to a vertex): the product
+    /// then finds a row's group from its index, with no table and no memory-carried sums.
+    bool periodic = false;
+    /// Sets `periodic` from `of` and `count` (call after filling them).
+    void update();
   };
   /// Conjugate gradients on A x = b (A symmetric, one triangle stored) preconditioned by the
   /// last factor (through `warp` when given); x is the initial guess and the result. Stops when

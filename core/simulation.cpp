@@ -181,6 +181,8 @@ Simulation<D>::Simulation(std::shared_ptr<const Mesh<D>> mesh, SimulationSpec<D>
     vert_rot_.assign(nv, S::Mat::Identity());
     vert_rot_f_ = warp_q_ = vert_rot_;
     vert_weight_.setZero(nv);
+    for (int j = 0; j < nv; ++j)
+      if (const int o = unknowns_->offset(j); o >= 0) warp_free_.emplace_back(j, o);
     const auto& T = mesh_->elements();
     for (int e : active_)
       for (int k = 0; k <= D; ++k) vert_weight_[T(k, e)] += elastic_.weight(e);
@@ -451,6 +453,7 @@ template <int D> void Simulation<D>::build_matrix() {
           skeleton_->spec(b).joint.type == JointSpec<D>::Type::Free)
         for (int d = 0; d < D; ++d)
           translations_.of[size_t(unknowns_->joint_offset() + skeleton_->chain(b)[0] + d)] = d;
+  translations_.update();
 }
 
 template <int D>
@@ -559,26 +562,48 @@ template <int D> void Simulation<D>::update_warp() {
   // Each free vertex turns with the volume-weighted mean rotation of its elements (from the
   // element pass just made); Q = R_now R_factor^T is what turned since the factorisation.
   const auto& T = mesh_->elements();
-  for (auto& R : vert_rot_) R.setZero();
-  for (size_t k = 0; k < active_.size(); ++k) {
-    const int e = active_[k];
-    for (int a = 0; a <= D; ++a) vert_rot_[T(a, e)] += elastic_.weight(e) * elem_rot_[k];
-  }
-  // Each vertex on its own: the same result on any number of threads. (No parallel region at
-  // all for one thread: libgomp allocates a team for every one-thread region.)
-  auto vertex = [&](int j) {
-    if (vert_weight_[j] > 0)
-      vert_rot_[j] = elastic_.rotation(vert_rot_[j]); // the mean's polar factor
-    else
-      vert_rot_[j].setIdentity();
-    warp_q_[j] = vert_rot_[j] * vert_rot_f_[j].transpose();
-  };
   const int nv = int(vert_rot_.size());
-  if (spec_.threads > 1) {
-#pragma omp parallel for num_threads(spec_.threads) schedule(dynamic, 256)
-    for (int j = 0; j < nv; ++j) vertex(j);
+  if constexpr (D == 2) {
+    // In 2D a rotation is its first column (c, s), and a weighted sum of rotations is
+    // [C -S; S C], whose polar factor is (C, S) normalised: two sums per vertex, not four.
+    for (auto& R : vert_rot_) R.col(0).setZero();
+    for (size_t k = 0; k < active_.size(); ++k) {
+      const int e = active_[k];
+      const double w = elastic_.weight(e), c = elem_rot_[k](0, 0), s = elem_rot_[k](1, 0);
+      for (int a = 0; a <= D; ++a) {
+        auto col = vert_rot_[size_t(T(a, e))].col(0);
+        col[0] += w * c, col[1] += w * s;
+      }
+    }
+    for (int j = 0; j < nv; ++j) {
+      typename S::Mat& R = vert_rot_[size_t(j)];
+      const double n2 = R.col(0).squaredNorm();
+      const double inv = vert_weight_[j] > 0 && n2 > 0 ? 1 / std::sqrt(n2) : 0.0;
+      const double c = inv > 0 ? R(0, 0) * inv : 1.0, s = R(1, 0) * inv;
+      R << c, -s, s, c;
+      warp_q_[size_t(j)].noalias() = R * vert_rot_f_[size_t(j)].transpose();
+    }
   } else {
-    for (int j = 0; j < nv; ++j) vertex(j);
+    for (auto& R : vert_rot_) R.setZero();
+    for (size_t k = 0; k < active_.size(); ++k) {
+      const int e = active_[k];
+      for (int a = 0; a <= D; ++a) vert_rot_[T(a, e)] += elastic_.weight(e) * elem_rot_[k];
+    }
+    // Each vertex on its own: the same result on any number of threads. (No parallel region at
+    // all for one thread: libgomp allocates a team for every one-thread region.)
+    auto vertex = [&](int j) {
+      if (vert_weight_[j] > 0)
+        vert_rot_[j] = elastic_.rotation(vert_rot_[j]); // the mean's polar factor
+      else
+        vert_rot_[j].setIdentity();
+      warp_q_[j] = vert_rot_[j] * vert_rot_f_[j].transpose();
+    };
+    if (spec_.threads > 1) {
+#pragma omp parallel for num_threads(spec_.threads) schedule(dynamic, 256)
+      for (int j = 0; j < nv; ++j) vertex(j);
+    } else {
+      for (int j = 0; j < nv; ++j) vertex(j);
+    }
   }
   if (skeleton_)
     for (int b = 0; b < skeleton_->n_bones(); ++b)
@@ -587,11 +612,16 @@ template <int D> void Simulation<D>::update_warp() {
 
 template <int D> void Simulation<D>::Warp::apply(Eigen::VectorXd& v, bool transpose) const {
   const auto& u = *sim->unknowns_;
-  for (int j = 0; j < int(sim->warp_q_.size()); ++j)
-    if (const int o = u.offset(j); o >= 0) {
+  const auto& Q = sim->warp_q_;
+  if (transpose)
+    for (const auto& [j, o] : sim->warp_free_) {
       const Vec y = v.template segment<D>(o);
-      v.template segment<D>(o) =
-          transpose ? Vec(sim->warp_q_[j].transpose() * y) : Vec(sim->warp_q_[j] * y);
+      v.template segment<D>(o).noalias() = Q[size_t(j)].transpose() * y;
+    }
+  else
+    for (const auto& [j, o] : sim->warp_free_) {
+      const Vec y = v.template segment<D>(o);
+      v.template segment<D>(o).noalias() = Q[size_t(j)] * y;
     }
   if (!sim->skeleton_) return;
   // Joint rates that are world-frame vectors (a ball's and a free joint's angular velocity, a

@@ -372,6 +372,7 @@ private:
   bool use_warp_ = false;
   bool rotations_warm_ = false; // elem_rot_ holds the rotations of an earlier pass
   std::vector<typename S::Mat> elem_rot_, vert_rot_, vert_rot_f_, warp_q_, bone_rot_f_, bone_q_;
+  std::vector<std::pair<int, int>> warp_free_; // (vertex, its first unknown) of the free vertices
   Eigen::VectorXd vert_weight_;
   double energy0_ = 0, capacity_max_ = 0, work_scale_ = 0;
 };
