@@ -248,7 +248,8 @@ void Elasticity<D>::pass(const Points& X, const std::vector<int>& elements, cons
     // rotations asked for (the implicit step's pass): the same formulas as evaluate() and
     // blocks(), in scalars. The rotations of all elements come first, in their own loop, so
     // that the square roots and divisions of consecutive elements overlap; then each element's
-    // stress, forces and blocks. (bench sca: the element stage went from 0.054 to ... ms a step.)
+    // stress, forces and blocks. (bench sca: the element stage went
+    // from 0.054 to 0.044 ms a step; F is recomputed in the second loop, 12 multiply-adds.)
     if (model_ == ElasticModel::Corotational && out.rotations && !kv && !out.energy &&
         (out.threads <= 1 || !out.work || n < 4 * out.threads)) {
       for (int k = 0; k < n; ++k) {
@@ -263,8 +264,6 @@ void Elasticity<D>::pass(const Points& X, const std::vector<int>& elements, cons
         const double c = nn > 0 ? a / nn : 1.0, sn = nn > 0 ? b / nn : 0.0;
         auto& R = out.rotations[k];
         R(0, 0) = c, R(0, 1) = -sn, R(1, 0) = sn, R(1, 1) = c;
-        // Keep F's symmetric-part inputs for the second loop in the rotation's spare storage?
-        // (No: F is recomputed there; it is 12 multiply-adds.)
       }
       typename S::Blocks K;
       for (int k = 0; k < n; ++k) {

@@ -243,6 +243,14 @@ struct RigidWorld::Impl {
     float angular_velocity;
   };
   std::vector<Saved> saved; // checkpoint(), one per body
+  // begin_step's workspace: every fixture with its box, one vertex's candidates and contacts.
+  struct Candidate {
+    b2Fixture* fixture;
+    b2AABB box;
+  };
+  std::vector<Candidate> candidates;
+  std::vector<b2Fixture*> hits;
+  std::vector<Contact> found;
 
   b2Vec2 to_b2(const Vec& p) const { return b2Vec2(float(s * p.x()), float(s * p.y())); }
   Vec from_b2(const b2Vec2& p) const { return Vec(double(p.x), double(p.y)) / s; }
@@ -370,22 +378,33 @@ bool RigidWorld::has_world() const {
 std::vector<RigidWorld::Contact> RigidWorld::probe(const Vec& p) const {
   std::vector<Contact> out;
   if (!impl_) return out;
-  const double s = impl_->s;
+  // The fixtures whose (fat) AABBs meet the probe's box, from Box2D's broad phase.
+  const float r = float(impl_->s * spec_.contact.margin);
   const b2Vec2 q = impl_->to_b2(p);
-  // What float rounding moved the probe by, in metres: added back to the gap below.
-  const Vec rounding = p - impl_->from_b2(q);
-  const float r = float(s * spec_.contact.margin);
   b2AABB box;
   box.lowerBound = q - b2Vec2(r, r);
   box.upperBound = q + b2Vec2(r, r);
   Collect hits;
   impl_->world->QueryAABB(&hits, box);
+  collide(p, hits.found.data(), int(hits.found.size()), out);
+  return out;
+}
 
+void RigidWorld::collide(const Vec& p, b2Fixture* const* fixtures, int count,
+                         std::vector<Contact>& out) const {
+  // The narrow phase of probe(), on the candidate fixtures given; out is cleared first.
+  out.clear();
+  const double s = impl_->s;
+  const b2Vec2 q = impl_->to_b2(p);
+  // What float rounding moved the probe by, in metres: added back to the gap below.
+  const Vec rounding = p - impl_->from_b2(q);
+  const float r = float(s * spec_.contact.margin);
   b2CircleShape probe_shape; // a small circle at the vertex, radius = the margin
   probe_shape.m_p.SetZero();
   probe_shape.m_radius = r;
   const b2Transform xfB(q, b2Rot(0.0f));
-  for (b2Fixture* f : hits.found) {
+  for (int i = 0; i < count; ++i) {
+    b2Fixture* f = fixtures[i];
     const int bi = int(f->GetUserData().pointer) - 1;
     if (bi < 0) continue;
     const b2Transform& xfA = f->GetBody()->GetTransform();
@@ -427,7 +446,6 @@ std::vector<RigidWorld::Contact> RigidWorld::probe(const Vec& p) const {
   }
   std::sort(out.begin(), out.end(),
             [](const Contact& a, const Contact& b) { return a.body < b.body; });
-  return out;
 }
 
 RigidWorld::Vec RigidWorld::frozen_force(const Frozen& c, const Vec& x, const Vec& v) const {
@@ -454,8 +472,32 @@ void RigidWorld::begin_step(const StepInfo& info, const Points& x, const Points&
     vcom[size_t(b)] = impl_->from_b2(body->GetLinearVelocity());
     omega[size_t(b)] = double(body->GetAngularVelocity());
   }
+  // The candidates of every vertex: the fixtures with their tight boxes at the bodies' current
+  // transforms, tested here in one loop (a handful of shapes: cheaper than a tree query per
+  // vertex). A probe circle that touches a shape lies in that shape's box, so the contacts are
+  // those of probe().
+  auto& cand = impl_->candidates;
+  cand.clear();
+  for (b2Body* body = impl_->world->GetBodyList(); body; body = body->GetNext())
+    for (b2Fixture* f = body->GetFixtureList(); f; f = f->GetNext()) {
+      b2AABB bb;
+      f->GetShape()->ComputeAABB(&bb, body->GetTransform(), 0);
+      cand.push_back({f, bb});
+    }
+  const float r = float(impl_->s * cs.margin);
+  auto& hits = impl_->hits;
+  auto& found = impl_->found;
   for (int j : vertices_) {
-    for (const Contact& c : probe(x.col(j))) {
+    const b2Vec2 q = impl_->to_b2(x.col(j));
+    b2AABB box;
+    box.lowerBound = q - b2Vec2(r, r);
+    box.upperBound = q + b2Vec2(r, r);
+    hits.clear();
+    for (const auto& c : cand)
+      if (b2TestOverlap(c.box, box)) hits.push_back(c.fixture);
+    if (hits.empty()) continue;
+    collide(x.col(j), hits.data(), int(hits.size()), found);
+    for (const Contact& c : found) {
       if (!(c.gap < 0)) continue;
       const size_t b = size_t(c.body);
       const Vec vb = vcom[b] + omega[b] * perp(c.point - com[b]);

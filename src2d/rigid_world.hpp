@@ -57,6 +57,8 @@
 #include <string>
 #include <vector>
 
+class b2Fixture; // Box2D's (the header stays free of Box2D)
+
 namespace actspline::src2d {
 
 /// How many b2World objects this process has constructed (every RigidWorld that has bodies
@@ -220,6 +222,9 @@ private:
     double g0, cn, ct;
   };
   Vec frozen_force(const Frozen& c, const Vec& x, const Vec& v) const;
+  /// probe()'s narrow phase against `count` candidate fixtures (b2Fixture*: Box2D's, opaque here).
+  void collide(const Vec& p, b2Fixture* const* fixtures, int count,
+               std::vector<Contact>& out) const;
 
   RigidWorldSpec spec_;
   std::vector<RigidBodySpec> specs_; // bodies, then the arena's walls

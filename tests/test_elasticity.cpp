@@ -365,3 +365,53 @@ TEST_CASE_TEMPLATE("neo-hookean stiffness: the exact -dF/dx where PSD, PSD every
     CHECK(exact.eigenvalues().minCoeff() < -1e-3 * Km.cwiseAbs().maxCoeff());
   }
 }
+
+TEST_CASE_TEMPLATE("an element pass that keeps rotations gives the plain pass's forces and blocks",
+                   T, D2, D3) {
+  // The implicit step's pass (forces, stiffness, per-element rotations) has a 2D co-rotational
+  // path of its own, written out in scalars (Elasticity::pass); it must agree with the general
+  // per-element evaluation, which a pass without rotations takes, to round-off: at a large
+  // random deformation, with some elements inverted.
+  constexpr int D = T::value;
+  const auto mesh = small_body<D>(6, 3);
+  for (const Case& c : cases<D>({ElasticModel::Corotational})) {
+    CAPTURE(c.name);
+    const Elasticity<D> el(*mesh, c.material);
+    const test::Points<D> X = affine<D>(*mesh, rotated_stretch<D>(0.7)) +
+                              test::random_field<D>(mesh->n_vertices(), 3, 0.08);
+    int inverted = 0;
+    for (int e = 0; e < mesh->n_elements(); ++e) inverted += el.det_F(e, X) <= 0;
+    CHECK(inverted > 0);
+    using Blocks = typename Elasticity<D>::S::Blocks;
+    const int n = mesh->n_elements();
+    auto run = [&](bool rotations, test::Points<D>& f, std::vector<Blocks>& K,
+                   std::vector<typename Elasticity<D>::S::Mat>& R) {
+      f = test::Points<D>::Zero(D, mesh->n_vertices());
+      Blocks zero;
+      for (auto& m : zero) m.setZero();
+      K.assign(size_t(n), zero);
+      R.assign(size_t(n), Elasticity<D>::S::Mat::Zero());
+      typename Elasticity<D>::Pass p;
+      p.forces = &f;
+      p.stiffness = [&](int k, const Blocks& b) { K[size_t(k)] = b; };
+      if (rotations) p.rotations = R.data();
+      el.pass(X, el.all_elements(), p);
+    };
+    test::Points<D> f0, f1;
+    std::vector<Blocks> K0, K1;
+    std::vector<typename Elasticity<D>::S::Mat> R0, R1;
+    run(false, f0, K0, R0);
+    run(true, f1, K1, R1);
+    CHECK((f1 - f0).cwiseAbs().maxCoeff() <= 1e-12 * f0.cwiseAbs().maxCoeff());
+    double worst = 0, scale = 0, rot = 0;
+    for (int e = 0; e < n; ++e) {
+      for (size_t b = 0; b < K0[size_t(e)].size(); ++b) {
+        worst = std::max(worst, (K1[size_t(e)][b] - K0[size_t(e)][b]).cwiseAbs().maxCoeff());
+        scale = std::max(scale, K0[size_t(e)][b].cwiseAbs().maxCoeff());
+      }
+      rot = std::max(rot, (R1[size_t(e)] - el.rotation(el.deformation_gradient(e, X))).norm());
+    }
+    CHECK(worst <= 1e-12 * scale);
+    CHECK(rot <= 1e-12);
+  }
+}

@@ -369,6 +369,61 @@ TEST_CASE("shape tests: gap and normal of a box, a circle and an edge match the 
   CHECK(world.outlines().size() == 3);
 }
 
+TEST_CASE("begin_step's contacts are probe()'s at every vertex (its box pre-test drops none)") {
+  // begin_step tests each vertex's box against every fixture's tight box before the narrow
+  // phase, where probe() asks Box2D's tree: the contacts (gap < 0) must be the same, vertex by
+  // vertex. 4000 points scattered over a tilted box, a circle, an edge and an arena's walls,
+  // half of them within a margin of some surface.
+  const auto mesh = rect_mesh(1, 1, 79, 24); // 2000 vertices, placed below
+  RigidWorldSpec ws;
+  ws.contact.margin = 0.05;
+  ws.bodies.push_back(box("box", Vec2(0.3, 0.2), Vec2(0.4, 0.2), false, 0.3));
+  RigidBodySpec circle;
+  circle.name = "disc";
+  circle.shape = RigidBodySpec::Shape::Circle;
+  circle.position = Vec2(-0.5, -0.3);
+  circle.radius = 0.15;
+  circle.dynamic = true;
+  ws.bodies.push_back(circle);
+  RigidBodySpec edge;
+  edge.name = "fence";
+  edge.shape = RigidBodySpec::Shape::Edge;
+  edge.vertices = {Vec2(-0.6, 0.5), Vec2(0.2, 0.7)};
+  edge.radius = 0.02;
+  ws.bodies.push_back(edge);
+  ws.arena.enabled = true;
+  ws.arena.lower = Vec2(-1, -1);
+  ws.arena.upper = Vec2(1, 1);
+  ws.arena.thickness = 0.1;
+  for (int j = 0; j < mesh->n_vertices(); ++j) ws.vertices.push_back(j);
+  RigidWorld world(*mesh, ws);
+  const Elasticity<2> elastic(*mesh, snake_material());
+  const ForceField<2>::StepInfo info{*mesh, elastic, 0.0, 1e-3, true};
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> coord(-1.1, 1.1), jitter(-0.06, 0.06);
+  // Points near the surfaces: the box's corners and faces, the circle, the edge, the walls.
+  const Vec2 anchors[] = {Vec2(0.3, 0.2),    Vec2(0.5, 0.26), Vec2(0.1, 0.14), Vec2(-0.5, -0.15),
+                          Vec2(-0.35, -0.3), Vec2(-0.2, 0.6), Vec2(0.2, 0.7),  Vec2(-1, 0.3),
+                          Vec2(0.4, 1),      Vec2(1, -0.7)};
+  test::Points<2> x(2, mesh->n_vertices());
+  for (int j = 0; j < mesh->n_vertices(); ++j)
+    x.col(j) = j % 2 ? Vec2(coord(rng), coord(rng))
+                     : Vec2(anchors[size_t(j / 2) % 10] + Vec2(jitter(rng), jitter(rng)));
+  const test::Points<2> v = test::Points<2>::Zero(2, mesh->n_vertices());
+  world.begin_step(info, x, v);
+  std::vector<std::pair<int, int>> expected, found; // (vertex, body)
+  std::vector<double> expected_gap, found_gap;
+  for (int j = 0; j < mesh->n_vertices(); ++j)
+    for (const auto& c : world.probe(x.col(j)))
+      if (c.gap < 0) expected.emplace_back(j, c.body), expected_gap.push_back(c.gap);
+  for (const auto& c : world.contacts())
+    found.emplace_back(c.vertex, c.body), found_gap.push_back(c.gap);
+  MESSAGE(expected.size(), " contacts at ", mesh->n_vertices(), " points");
+  CHECK(expected.size() >= 200);
+  CHECK(found == expected);
+  CHECK(found_gap == expected_gap);
+}
+
 TEST_CASE("a scene without rigid bodies creates no Box2D world, one with them exactly one") {
   const auto mesh = rect_mesh(0.2, 0.04, 4, 2);
   SimulationSpec<2> spec;
