@@ -261,9 +261,11 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
   // the linearised step by design: no tolerance to miss.)
   const bool newton = scene.spec.integrator == Integrator::ImplicitEuler &&
                       (scene.spec.newton_iterations > 1 || scene.spec.newton_line_search);
-  long unconverged_newton = 0;
-  double worst_newton = 0; // the largest relative residual they stopped at
-  double control_s = 0;    // in the scene's controller (letters' poses, joint targets)
+  long unconverged_newton = 0, newton_at_floor = 0;
+  double worst_newton = 0;    // the largest relative residual they stopped at
+  double newton_residual = 0; // the largest final relative residual of any iterated step
+  double newton_floor = 0;    // the largest relative round-off floor
+  double control_s = 0;       // in the scene's controller (letters' poses, joint targets)
   try {
     for (long i = 0; i < steps && failure.empty(); ++i) {
       if (scene.control) {
@@ -280,8 +282,13 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
         static_worst = std::max(static_worst, ls.residual);
         static_floor = std::max(static_floor, ls.floor);
       }
-      if (newton && !sim.last_solve().converged)
-        ++unconverged_newton, worst_newton = std::max(worst_newton, sim.last_solve().residual);
+      if (newton) {
+        const auto& ls = sim.last_solve();
+        if (!ls.converged) ++unconverged_newton, worst_newton = std::max(worst_newton, ls.residual);
+        if (ls.converged && ls.at_floor) ++newton_at_floor;
+        newton_residual = std::max(newton_residual, ls.residual);
+        newton_floor = std::max(newton_floor, ls.floor);
+      }
       if (every > 0 && (i + 1) % every == 0) record();
       renderer.observe(sim);
       if (progress) {
@@ -326,6 +333,14 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
                                   {"not_converged", unconverged},
                                   {"max_residual", static_worst},
                                   {"max_round_off_floor", static_floor},
+                                  {"tolerance", scene.spec.newton_tolerance}};
+  if (newton)
+    report["solver"]["newton"] = {{"steps", sim.steps()},
+                                  {"converged", sim.steps() - unconverged_newton},
+                                  {"at_round_off_floor", newton_at_floor},
+                                  {"not_converged", unconverged_newton},
+                                  {"max_residual", newton_residual},
+                                  {"max_round_off_floor", newton_floor},
                                   {"tolerance", scene.spec.newton_tolerance}};
   json skipped = json::array();
   for (auto& [what, why] : sim.skipped()) skipped.push_back({{"stage", what}, {"why", why}});
@@ -382,6 +397,15 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
                        short_number(worst_newton) +
                        "; with approximate tangents Newton converges linearly: more iterations, "
                        "a larger tolerance, or integrator/spline_jacobian = exact)");
+  if (newton_at_floor > 0)
+    warnings.push_back(
+        std::to_string(newton_at_floor) + " of " + std::to_string(sim.steps()) +
+        " implicit step(s) stopped at their residual's round-off floor (relative "
+        "residual up to " +
+        short_number(newton_residual) + ", floor up to " + short_number(newton_floor) +
+        ") above integrator/newton_tolerance = " + short_number(scene.spec.newton_tolerance) +
+        ": forces computed from positions of this size are not more exact than "
+        "that");
   // (A failed run says one line, its failure; the warnings are in its report.)
   if (failure.empty())
     for (const auto& w : warnings)

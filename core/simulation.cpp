@@ -873,6 +873,23 @@ template <int D> void Simulation<D>::step_implicit() {
   // Further Newton steps on r(u) = P^T (M (P u - v0) - h f(x(u), P u)) + the bones' part.
   if (spec_.newton_iterations > 1 || spec_.newton_line_search) {
     const double ref = h * F_.norm() + 1e-300;
+    // The residual's round-off floor, as in step_static: h f(x) computed from absolute positions
+    // carries about eps h K_ii |x_i| per unknown, and M (v - v0) about eps m_i |v_i|. h K_ii is
+    // (A_ii - (1 + h a_M) m_i) / h of the matrix assembled at the start of the step (with the
+    // damping and the force fields' blocks, which are of the same order or smaller).
+    double floor = 0;
+    {
+      const Eigen::SparseMatrix<double>& A = A_->matrix();
+      double sum = 0;
+      for (int j = 0; j < int(x_.cols()); ++j)
+        if (const int o = unknowns_->offset(j); o >= 0)
+          for (int d = 0; d < D; ++d) {
+            const double hk = std::abs(A.coeff(o + d, o + d) - mass_scale * mass_[j]) / h;
+            const double e = hk * std::abs(x_(d, j)) + mass_[j] * std::abs(v_(d, j));
+            sum += e * e;
+          }
+      floor = std::numeric_limits<double>::epsilon() * std::sqrt(sum);
+    }
     const typename Skeleton<D>::State q0 =
         skeleton_ ? skeleton_->state() : typename Skeleton<D>::State{};
     auto residual = [&](const Eigen::VectorXd& u, Eigen::VectorXd& r, bool matrix) {
@@ -921,8 +938,10 @@ template <int D> void Simulation<D>::step_implicit() {
       if (!have_r || update) rn = residual(u_, r_, update && it < spec_.newton_iterations);
       last_solve_.iterations = it;
       last_solve_.residual = rn / ref;
-      if (rn <= spec_.newton_tolerance * ref) {
+      last_solve_.floor = floor / ref;
+      if (rn <= std::max(spec_.newton_tolerance * ref, floor)) {
         last_solve_.converged = true;
+        last_solve_.at_floor = rn > spec_.newton_tolerance * ref;
         break;
       }
       if (it >= spec_.newton_iterations) break;

@@ -247,8 +247,9 @@ public:
     bool converged = true;
     int iterations = 0;
     double residual = 0; ///< relative to the forces' scale
-    /// Static solves: the residual's round-off floor, eps |diag A| |x| over the free unknowns
-    /// (forces computed from absolute positions cannot be more exact), relative like residual.
+    /// The residual's round-off floor, relative like residual: static solves eps |diag A| |x|
+    /// over the free unknowns, iterated implicit steps eps |h K_ii |x_i| + m_i |v_i|| (forces
+    /// computed from absolute positions cannot be more exact).
     double floor = 0;
     /// Converged at the floor: newton_tolerance asked for less than the floor, and the residual
     /// reached the floor instead (as exact as double precision allows at these positions).

@@ -298,6 +298,49 @@ TEST_CASE_TEMPLATE("static solve: Newton stops at the residual's round-off floor
   CHECK(floor_at[1] > 100 * floor_at[0]);
 }
 
+TEST_CASE_TEMPLATE("implicit Newton: stops at the residual's round-off floor, which grows with the "
+                   "distance from the origin",
+                   T, D2, D3) {
+  // The iterated implicit step (integrator/newton_iterations > 1) on a free bar contracting
+  // under its spline, asked for a relative residual of 1e-17: below what h f(x) of absolute
+  // positions allows (eps h K |x|, and eps M |v|). Newton stops at the floor before its cap,
+  // and says so; 1000 m from the origin the floor is about 1000 times higher. (Measured, 2D at
+  // the origin, with the floor switched off: the residual falls to 5e-13 in 4 iterations, then
+  // wanders between 4e-14 and 1e-13 until the cap of 50; the floor is 8e-13.)
+  constexpr int D = T::value;
+  double floor_at[2] = {0, 0};
+  int i = 0;
+  for (const double shift : {0.0, 1000.0}) {
+    CAPTURE(shift);
+    const auto base = free_bar<D>();
+    test::Points<D> X = base->rest();
+    X.row(0).array() += shift;
+    const auto mesh = std::make_shared<const Mesh<D>>(X, base->elements());
+    SimulationSpec<D> spec;
+    spec.material.youngs = 1e5;
+    spec.material.model = ElasticModel::Corotational;
+    spec.integrator = Integrator::ImplicitEuler;
+    spec.dt = 1e-3;
+    spec.newton_iterations = 50;
+    spec.newton_tolerance = 1e-17;
+    const test::Vec<D> a = shift * test::ex<D>(), b = (shift + 1) * test::ex<D>();
+    spec.splines.push_back(
+        spline<D>(test::segment_points<D>(a, b, 20), Transfer::Barycentric, 0.1, 1000, 0, 0.9));
+    Simulation<D> sim(mesh, spec);
+    for (int s = 0; s < 5; ++s) sim.step(); // moving: M (v - v0) is not zero
+    const auto& ls = sim.last_solve();
+    MESSAGE(D, "D, x + ", shift, " m: ", ls.iterations, " Newton iterations, residual ",
+            ls.residual, ", floor ", ls.floor);
+    CHECK(ls.converged);
+    CHECK(ls.at_floor);
+    CHECK(ls.iterations < spec.newton_iterations);
+    CHECK(ls.residual <= ls.floor);
+    CHECK(ls.residual > spec.newton_tolerance);
+    floor_at[i++] = ls.floor;
+  }
+  CHECK(floor_at[1] > 100 * floor_at[0]);
+}
+
 TEST_CASE("contracted free bar (2D): middle-half strain matches the 1D balance") {
   // 1D balance. The spline is n springs in series, k_i = kappa / l0_i, all at alpha = 0.9. In
   // the middle of the bar (away from the ends, Saint-Venant) every spline segment and the bar

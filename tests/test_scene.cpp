@@ -521,6 +521,47 @@ TEST_CASE("a static solve asked for more than round-off allows stops at the resi
   }
 }
 
+TEST_CASE("an implicit Newton solve asked for more than round-off allows stops at its floor, "
+          "and the report counts it") {
+  // The same for the iterated implicit step: with a tolerance of 1e-17, below the floor, every
+  // step stops at its floor before the cap of 30 iterations and the run warns; with 1e-8 every
+  // step converges quietly.
+  json j = bar();
+  j["material"]["model"] = "linear";
+  j["integrator"]["newton_iterations"] = 30;
+  for (const double tol : {1e-8, 1e-17}) {
+    CAPTURE(tol);
+    j["integrator"]["newton_tolerance"] = tol;
+    const std::string f = write("newton_floor.json", j.dump());
+    const fs::path out = temp_dir() / "newton_floor";
+    const Result r = run_cli("run " + f + " --out " + out.string());
+    REQUIRE(r.status == 0);
+    const json rep = json::parse(slurp(out / "report.json"));
+    const json& nw = rep["solver"]["newton"];
+    const long steps = rep["steps"];
+    CHECK(nw["steps"] == steps);
+    CHECK(nw["converged"] == steps);
+    CHECK(nw["not_converged"] == 0);
+    CHECK(nw["tolerance"] == tol);
+    const double floor = nw["max_round_off_floor"], res = nw["max_residual"];
+    CHECK(floor > 0);
+    if (tol == 1e-17) {
+      CHECK(nw["at_round_off_floor"].get<long>() > 0);
+      CHECK(res > tol);
+      REQUIRE(rep["warnings"].size() == 1);
+      const std::string w = rep["warnings"][0];
+      CHECK(w.find(" implicit step(s) stopped at their residual's round-off floor (relative "
+                   "residual up to ") != std::string::npos);
+      CHECK(r.err.find("actspline: warning: " + f + ": " + w + "\n") != std::string::npos);
+      CHECK(run_cli("run " + f + " --strict --out " + out.string()).status == 4);
+    } else {
+      CHECK(nw["at_round_off_floor"] == 0);
+      CHECK(res <= tol);
+      CHECK(rep["warnings"] == json::array());
+    }
+  }
+}
+
 TEST_CASE("a doubtful answer is a warning on the console and in the report") {
   // (1) A spline whose radius catches too few vertices falls back to barycentric transfer; (2) a
   // static solve capped at 1 Newton step on a nonlinear problem stops before converging.
