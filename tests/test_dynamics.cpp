@@ -9,6 +9,7 @@
 #include <Eigen/Cholesky>
 
 #include <cmath>
+#include <functional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -255,14 +256,15 @@ double middle_strain(int n_along, int n_across, Transfer scheme, double radius, 
 
 } // namespace
 
-TEST_CASE_TEMPLATE("static solve: Newton stops at the residual's round-off floor, which grows "
-                   "with the distance from the origin",
-                   T, D2, D3) {
-  // Asked for a relative residual of 1e-14, below what forces computed from absolute positions
-  // allow (about eps K |x|), Newton stops where the residual reaches the floor, before the
-  // iteration cap, and says so (at_floor). The same bar 1000 m from the origin
-  // has a floor about 1000 times higher.
-  constexpr int D = T::value;
+namespace {
+
+/// The round-off floor tests: a free co-rotational bar (E = 1e5) contracting under its spline,
+/// at the origin and 1000 m along x, solved with `integrator` (`configure` sets its iterations
+/// and tolerance) for `steps` steps. Checks that Newton stopped at the floor, above the tolerance
+/// and before its cap, and that the floor is more than 100 times higher far from the origin.
+template <int D>
+void check_round_off_floor(Integrator integrator, double dt, int steps,
+                           const std::function<void(SimulationSpec<D>&)>& configure) {
   double floor_at[2] = {0, 0};
   int i = 0;
   for (const double shift : {0.0, 1000.0}) {
@@ -274,23 +276,22 @@ TEST_CASE_TEMPLATE("static solve: Newton stops at the residual's round-off floor
     SimulationSpec<D> spec;
     spec.material.youngs = 1e5;
     spec.material.model = ElasticModel::Corotational;
-    spec.integrator = Integrator::Static;
-    spec.dt = 1;
-    spec.newton_tolerance = 1e-14;
-    spec.static_iterations = 50;
+    spec.integrator = integrator;
+    spec.dt = dt;
+    configure(spec);
     const test::Vec<D> a = shift * test::ex<D>(), b = (shift + 1) * test::ex<D>();
     spec.splines.push_back(
         spline<D>(test::segment_points<D>(a, b, 20), Transfer::Barycentric, 0.1, 1000, 0, 0.9));
     Simulation<D> sim(mesh, spec);
-    sim.step();
+    for (int s = 0; s < steps; ++s) sim.step();
     const auto& ls = sim.last_solve();
     MESSAGE(D, "D, x + ", shift, " m: ", ls.iterations, " Newton iterations, residual ",
             ls.residual, ", floor ", ls.floor);
     CHECK(ls.converged);
     CHECK(ls.at_floor);
-    // Before the cap (measured: 9 and 7 iterations in 2D; 19 in 3D, where the warped
-    // co-rotational tangent converges linearly).
-    CHECK(ls.iterations < spec.static_iterations);
+    const int cap =
+        integrator == Integrator::Static ? spec.static_iterations : spec.newton_iterations;
+    CHECK(ls.iterations < cap);
     CHECK(ls.residual <= ls.floor);
     CHECK(ls.residual > spec.newton_tolerance);
     floor_at[i++] = ls.floor;
@@ -298,47 +299,34 @@ TEST_CASE_TEMPLATE("static solve: Newton stops at the residual's round-off floor
   CHECK(floor_at[1] > 100 * floor_at[0]);
 }
 
+} // namespace
+
+TEST_CASE_TEMPLATE("static solve: Newton stops at the residual's round-off floor, which grows "
+                   "with the distance from the origin",
+                   T, D2, D3) {
+  // Asked for a relative residual of 1e-14, below what forces computed from absolute positions
+  // allow (about eps K |x|), Newton stops where the residual reaches the floor, before the
+  // iteration cap, and says so (at_floor). The same bar 1000 m from the origin has a floor
+  // about 1000 times higher. (Measured: 9 and 7 iterations in 2D; 19 in 3D, where the warped
+  // co-rotational tangent converges linearly.)
+  check_round_off_floor<T::value>(Integrator::Static, 1, 1, [](auto& spec) {
+    spec.newton_tolerance = 1e-14;
+    spec.static_iterations = 50;
+  });
+}
+
 TEST_CASE_TEMPLATE("implicit Newton: stops at the residual's round-off floor, which grows with the "
                    "distance from the origin",
                    T, D2, D3) {
-  // The iterated implicit step (integrator/newton_iterations > 1) on a free bar contracting
-  // under its spline, asked for a relative residual of 1e-17: below what h f(x) of absolute
-  // positions allows (eps h K |x|, and eps M |v|). Newton stops at the floor before its cap,
-  // and says so; 1000 m from the origin the floor is about 1000 times higher. (Measured, 2D at
-  // the origin, with the floor switched off: the residual falls to 5e-13 in 4 iterations, then
-  // wanders between 4e-14 and 1e-13 until the cap of 50; the floor is 8e-13.)
-  constexpr int D = T::value;
-  double floor_at[2] = {0, 0};
-  int i = 0;
-  for (const double shift : {0.0, 1000.0}) {
-    CAPTURE(shift);
-    const auto base = free_bar<D>();
-    test::Points<D> X = base->rest();
-    X.row(0).array() += shift;
-    const auto mesh = std::make_shared<const Mesh<D>>(X, base->elements());
-    SimulationSpec<D> spec;
-    spec.material.youngs = 1e5;
-    spec.material.model = ElasticModel::Corotational;
-    spec.integrator = Integrator::ImplicitEuler;
-    spec.dt = 1e-3;
+  // The iterated implicit step (integrator/newton_iterations > 1), five steps so that the bar
+  // moves (M (v - v0) is not zero), asked for a relative residual of 1e-17: below what h f(x)
+  // of absolute positions allows (eps h K |x|, and eps M |v|). (Measured: 6, 5, 5 and 4
+  // iterations. In 2D at the origin with the floor switched off, the residual falls to 5e-13 in
+  // 4 iterations, then wanders between 4e-14 and 1e-13 until the cap of 50; the floor is 8e-13.)
+  check_round_off_floor<T::value>(Integrator::ImplicitEuler, 1e-3, 5, [](auto& spec) {
     spec.newton_iterations = 50;
     spec.newton_tolerance = 1e-17;
-    const test::Vec<D> a = shift * test::ex<D>(), b = (shift + 1) * test::ex<D>();
-    spec.splines.push_back(
-        spline<D>(test::segment_points<D>(a, b, 20), Transfer::Barycentric, 0.1, 1000, 0, 0.9));
-    Simulation<D> sim(mesh, spec);
-    for (int s = 0; s < 5; ++s) sim.step(); // moving: M (v - v0) is not zero
-    const auto& ls = sim.last_solve();
-    MESSAGE(D, "D, x + ", shift, " m: ", ls.iterations, " Newton iterations, residual ",
-            ls.residual, ", floor ", ls.floor);
-    CHECK(ls.converged);
-    CHECK(ls.at_floor);
-    CHECK(ls.iterations < spec.newton_iterations);
-    CHECK(ls.residual <= ls.floor);
-    CHECK(ls.residual > spec.newton_tolerance);
-    floor_at[i++] = ls.floor;
-  }
-  CHECK(floor_at[1] > 100 * floor_at[0]);
+  });
 }
 
 TEST_CASE("contracted free bar (2D): middle-half strain matches the 1D balance") {
