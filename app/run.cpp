@@ -261,9 +261,10 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
   // the linearised step by design: no tolerance to miss.)
   const bool newton = scene.spec.integrator == Integrator::ImplicitEuler &&
                       (scene.spec.newton_iterations > 1 || scene.spec.newton_line_search);
-  long unconverged_newton = 0, newton_at_floor = 0;
+  long newton_steps = 0, unconverged_newton = 0, newton_at_floor = 0;
   double worst_newton = 0;    // the largest relative residual they stopped at
   double newton_residual = 0; // the largest final relative residual of any iterated step
+  double floor_residual = 0;  // ... of the steps that stopped at their floor
   double newton_floor = 0;    // the largest relative round-off floor
   double control_s = 0;       // in the scene's controller (letters' poses, joint targets)
   try {
@@ -285,7 +286,9 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
       if (newton) {
         const auto& ls = sim.last_solve();
         if (!ls.converged) ++unconverged_newton, worst_newton = std::max(worst_newton, ls.residual);
-        if (ls.converged && ls.at_floor) ++newton_at_floor;
+        ++newton_steps; // (not sim.steps(): the energy guard can wind that back)
+        if (ls.converged && ls.at_floor)
+          ++newton_at_floor, floor_residual = std::max(floor_residual, ls.residual);
         newton_residual = std::max(newton_residual, ls.residual);
         newton_floor = std::max(newton_floor, ls.floor);
       }
@@ -335,8 +338,8 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
                                   {"max_round_off_floor", static_floor},
                                   {"tolerance", scene.spec.newton_tolerance}};
   if (newton)
-    report["solver"]["newton"] = {{"steps", sim.steps()},
-                                  {"converged", sim.steps() - unconverged_newton},
+    report["solver"]["newton"] = {{"steps", newton_steps},
+                                  {"converged", newton_steps - unconverged_newton},
                                   {"at_round_off_floor", newton_at_floor},
                                   {"not_converged", unconverged_newton},
                                   {"max_residual", newton_residual},
@@ -399,10 +402,10 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
                        "a larger tolerance, or integrator/spline_jacobian = exact)");
   if (newton_at_floor > 0)
     warnings.push_back(
-        std::to_string(newton_at_floor) + " of " + std::to_string(sim.steps()) +
+        std::to_string(newton_at_floor) + " of " + std::to_string(newton_steps) +
         " implicit step(s) stopped at their residual's round-off floor (relative "
         "residual up to " +
-        short_number(newton_residual) + ", floor up to " + short_number(newton_floor) +
+        short_number(floor_residual) + ", floor up to " + short_number(newton_floor) +
         ") above integrator/newton_tolerance = " + short_number(scene.spec.newton_tolerance) +
         ": forces computed from positions of this size are not more exact than "
         "that");

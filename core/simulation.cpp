@@ -874,9 +874,11 @@ template <int D> void Simulation<D>::step_implicit() {
   if (spec_.newton_iterations > 1 || spec_.newton_line_search) {
     const double ref = h * F_.norm() + 1e-300;
     // The residual's round-off floor, as in step_static: h f(x) computed from absolute positions
-    // carries about eps h K_ii |x_i| per unknown, and M (v - v0) about eps m_i |v_i|. h K_ii is
-    // (A_ii - (1 + h a_M) m_i) / h of the matrix assembled at the start of the step (with the
-    // damping and the force fields' blocks, which are of the same order or smaller).
+    // carries about eps h K_ii |x_i| per unknown, and M (v - v0) about eps m_i |v_i|. K_ii is
+    // (A_ii - (1 + h a_M) m_i) / (h b_K + h^2) of the matrix assembled at the start of the step.
+    // The spline springs' and force fields' damping blocks on that diagonal count as stiffness
+    // there: they can only raise the floor (a friction coefficient load / regularize is of the
+    // order of the elastic h K_ii in the crawling lessons).
     double floor = 0;
     {
       const Eigen::SparseMatrix<double>& A = A_->matrix();
@@ -884,7 +886,8 @@ template <int D> void Simulation<D>::step_implicit() {
       for (int j = 0; j < int(x_.cols()); ++j)
         if (const int o = unknowns_->offset(j); o >= 0)
           for (int d = 0; d < D; ++d) {
-            const double hk = std::abs(A.coeff(o + d, o + d) - mass_scale * mass_[j]) / h;
+            const double hk =
+                h * std::abs(A.coeff(o + d, o + d) - mass_scale * mass_[j]) / stiff_scale;
             const double e = hk * std::abs(x_(d, j)) + mass_[j] * std::abs(v_(d, j));
             sum += e * e;
           }
