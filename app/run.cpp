@@ -71,6 +71,40 @@ double middle_strain(const typename Simplex<D>::Points& p, const typename Simple
 
 } // namespace
 
+// How the Newton solves of one kind ended (static steps, or iterated implicit steps): counts and
+// the largest relative residuals and round-off floors, for report.json and the warnings.
+struct SolveTally {
+  long steps = 0, not_converged = 0, at_floor = 0;
+  double residual = 0;        // the largest final relative residual
+  double capped_residual = 0; // ... of the solves stopped at their cap
+  double floor_residual = 0;  // ... of the solves stopped at their floor
+  double floor = 0;           // the largest relative round-off floor
+  template <class Status> void add(const Status& ls) {
+    ++steps;
+    if (!ls.converged) ++not_converged, capped_residual = std::max(capped_residual, ls.residual);
+    if (ls.converged && ls.at_floor)
+      ++at_floor, floor_residual = std::max(floor_residual, ls.residual);
+    residual = std::max(residual, ls.residual);
+    floor = std::max(floor, ls.floor);
+  }
+  json to_json(double tolerance) const {
+    return {{"steps", steps},
+            {"converged", steps - not_converged},
+            {"at_round_off_floor", at_floor},
+            {"not_converged", not_converged},
+            {"max_residual", residual},
+            {"max_round_off_floor", floor},
+            {"tolerance", tolerance}};
+  }
+  /// "<counted> stopped at their residual's round-off floor (...)", for at_floor > 0.
+  std::string floor_warning(const std::string& counted, double tolerance) const {
+    return counted + " stopped at their residual's round-off floor (relative residual up to " +
+           short_number(floor_residual) + ", floor up to " + short_number(floor) +
+           ") above integrator/newton_tolerance = " + short_number(tolerance) +
+           ": forces computed from positions of this size are not more exact than that";
+  }
+};
+
 template <int D> json solver_report(const Simulation<D>& sim) {
   const auto& tm = sim.timing();
   const double per = sim.steps() > 0 ? 1e3 / double(sim.steps()) : 0.0;
@@ -251,22 +285,14 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
 
   const auto t0 = Clock::now();
   auto last_print = t0;
-  long unconverged = 0; // static steps whose Newton solve stopped at its iteration cap
-  // Static steps that converged only to the residual's round-off floor, above the tolerance;
-  // the largest relative residual and floor of the static steps.
-  long at_floor = 0, static_steps = 0;
-  double static_worst = 0, static_floor = 0;
+  SolveTally statics; // the static steps' Newton solves
   // Implicit steps that iterate Newton to a tolerance (more than one iteration, or the line
   // search) and stopped at integrator/newton_iterations without reaching it. (One iteration is
   // the linearised step by design: no tolerance to miss.)
   const bool newton = scene.spec.integrator == Integrator::ImplicitEuler &&
                       (scene.spec.newton_iterations > 1 || scene.spec.newton_line_search);
-  long newton_steps = 0, unconverged_newton = 0, newton_at_floor = 0;
-  double worst_newton = 0;    // the largest relative residual they stopped at
-  double newton_residual = 0; // the largest final relative residual of any iterated step
-  double floor_residual = 0;  // ... of the steps that stopped at their floor
-  double newton_floor = 0;    // the largest relative round-off floor
-  double control_s = 0;       // in the scene's controller (letters' poses, joint targets)
+  SolveTally newtons;   // ... the iterated implicit steps'
+  double control_s = 0; // in the scene's controller (letters' poses, joint targets)
   try {
     for (long i = 0; i < steps && failure.empty(); ++i) {
       if (scene.control) {
@@ -275,23 +301,9 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
         control_s += std::chrono::duration<double>(Clock::now() - tc).count();
       }
       sim.step();
-      if (scene.spec.integrator == Integrator::Static) {
-        const auto& ls = sim.last_solve();
-        ++static_steps;
-        if (!ls.converged) ++unconverged;
-        if (ls.converged && ls.at_floor) ++at_floor;
-        static_worst = std::max(static_worst, ls.residual);
-        static_floor = std::max(static_floor, ls.floor);
-      }
-      if (newton) {
-        const auto& ls = sim.last_solve();
-        if (!ls.converged) ++unconverged_newton, worst_newton = std::max(worst_newton, ls.residual);
-        ++newton_steps; // (not sim.steps(): the energy guard can wind that back)
-        if (ls.converged && ls.at_floor)
-          ++newton_at_floor, floor_residual = std::max(floor_residual, ls.residual);
-        newton_residual = std::max(newton_residual, ls.residual);
-        newton_floor = std::max(newton_floor, ls.floor);
-      }
+      // (Counted here, not from sim.steps(): the energy guard can wind that back.)
+      if (scene.spec.integrator == Integrator::Static) statics.add(sim.last_solve());
+      if (newton) newtons.add(sim.last_solve());
       if (every > 0 && (i + 1) % every == 0) record();
       renderer.observe(sim);
       if (progress) {
@@ -329,22 +341,8 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
   stage_ms["rest"] = std::max(0.0, wall - accounted - control_s - renderer.loop_seconds()) * per;
   report["stage_ms"] = stage_ms;
   report["solver"] = solver_report(sim);
-  if (static_steps > 0)
-    report["solver"]["static"] = {{"steps", static_steps},
-                                  {"converged", static_steps - unconverged},
-                                  {"at_round_off_floor", at_floor},
-                                  {"not_converged", unconverged},
-                                  {"max_residual", static_worst},
-                                  {"max_round_off_floor", static_floor},
-                                  {"tolerance", scene.spec.newton_tolerance}};
-  if (newton)
-    report["solver"]["newton"] = {{"steps", newton_steps},
-                                  {"converged", newton_steps - unconverged_newton},
-                                  {"at_round_off_floor", newton_at_floor},
-                                  {"not_converged", unconverged_newton},
-                                  {"max_residual", newton_residual},
-                                  {"max_round_off_floor", newton_floor},
-                                  {"tolerance", scene.spec.newton_tolerance}};
+  if (statics.steps > 0) report["solver"]["static"] = statics.to_json(scene.spec.newton_tolerance);
+  if (newton) report["solver"]["newton"] = newtons.to_json(scene.spec.newton_tolerance);
   json skipped = json::array();
   for (auto& [what, why] : sim.skipped()) skipped.push_back({{"stage", what}, {"why", why}});
   bool rigid = false;
@@ -376,39 +374,31 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
       warnings.push_back("spline " + s.name + ": " + std::to_string(s.binding.fallbacks()) +
                          " point(s) fell back to barycentric transfer (no neighbourhood within "
                          "the radius)");
-  if (unconverged > 0)
-    warnings.push_back(std::to_string(unconverged) + " static step(s) stopped at " +
+  const double tol = scene.spec.newton_tolerance;
+  if (statics.not_converged > 0)
+    warnings.push_back(std::to_string(statics.not_converged) + " static step(s) stopped at " +
                        std::to_string(scene.spec.static_iterations) +
                        " Newton iterations (integrator/static_iterations) before converging "
                        "(relative residual up to " +
-                       short_number(static_worst) + ", integrator/newton_tolerance = " +
-                       short_number(scene.spec.newton_tolerance) + ")");
-  if (at_floor > 0)
+                       short_number(statics.capped_residual) +
+                       ", integrator/newton_tolerance = " + short_number(tol) + ")");
+  if (statics.at_floor > 0)
     warnings.push_back(
-        std::to_string(at_floor) + " static step(s) stopped at their residual's round-off floor " +
-        "(relative residual up to " + short_number(static_worst) + ", floor up to " +
-        short_number(static_floor) +
-        ") above integrator/newton_tolerance = " + short_number(scene.spec.newton_tolerance) +
-        ": forces computed from positions of this size are not more exact than that");
-  if (unconverged_newton > 0)
-    warnings.push_back(std::to_string(unconverged_newton) + " of " + std::to_string(sim.steps()) +
-                       " implicit step(s) stopped at " +
-                       std::to_string(scene.spec.newton_iterations) +
-                       " Newton iterations (integrator/newton_iterations) above the tolerance "
-                       "integrator/newton_tolerance = " +
-                       short_number(scene.spec.newton_tolerance) + " (relative residual up to " +
-                       short_number(worst_newton) +
-                       "; with approximate tangents Newton converges linearly: more iterations, "
-                       "a larger tolerance, or integrator/spline_jacobian = exact)");
-  if (newton_at_floor > 0)
+        statics.floor_warning(std::to_string(statics.at_floor) + " static step(s)", tol));
+  if (newtons.not_converged > 0)
     warnings.push_back(
-        std::to_string(newton_at_floor) + " of " + std::to_string(newton_steps) +
-        " implicit step(s) stopped at their residual's round-off floor (relative "
-        "residual up to " +
-        short_number(floor_residual) + ", floor up to " + short_number(newton_floor) +
-        ") above integrator/newton_tolerance = " + short_number(scene.spec.newton_tolerance) +
-        ": forces computed from positions of this size are not more exact than "
-        "that");
+        std::to_string(newtons.not_converged) + " of " + std::to_string(newtons.steps) +
+        " implicit step(s) stopped at " + std::to_string(scene.spec.newton_iterations) +
+        " Newton iterations (integrator/newton_iterations) above the tolerance "
+        "integrator/newton_tolerance = " +
+        short_number(tol) + " (relative residual up to " + short_number(newtons.capped_residual) +
+        "; with approximate tangents Newton converges linearly: more iterations, "
+        "a larger tolerance, or integrator/spline_jacobian = exact)");
+  if (newtons.at_floor > 0)
+    warnings.push_back(newtons.floor_warning(std::to_string(newtons.at_floor) + " of " +
+                                                 std::to_string(newtons.steps) +
+                                                 " implicit step(s)",
+                                             tol));
   // (A failed run says one line, its failure; the warnings are in its report.)
   if (failure.empty())
     for (const auto& w : warnings)

@@ -249,32 +249,17 @@ void Elasticity<D>::pass(const Points& X, const std::vector<int>& elements, cons
     // blocks(), in scalars. The rotations of all elements come first, in their own loop, so
     // that the square roots and divisions of consecutive elements overlap; then each element's
     // stress, forces and blocks. (bench sca: the element stage went
-    // from 0.054 to 0.044 ms a step; F is recomputed in the second loop, 12 multiply-adds.)
+    // from 0.054 to 0.044 ms a step; F is recomputed in the second loop: 12 multiply-adds.)
     if (model_ == ElasticModel::Corotational && out.rotations && !kv && !out.energy &&
         (out.threads <= 1 || !out.work || n < 4 * out.threads)) {
-      for (int k = 0; k < n; ++k) {
-        const int e = elements[k];
-        const auto& G = G_[size_t(e)];
-        const auto x0 = X.col(T(0, e)), x1 = X.col(T(1, e)), x2 = X.col(T(2, e));
-        const double F00 = x0[0] * G(0, 0) + x1[0] * G(0, 1) + x2[0] * G(0, 2);
-        const double F01 = x0[0] * G(1, 0) + x1[0] * G(1, 1) + x2[0] * G(1, 2);
-        const double F10 = x0[1] * G(0, 0) + x1[1] * G(0, 1) + x2[1] * G(0, 2);
-        const double F11 = x0[1] * G(1, 0) + x1[1] * G(1, 1) + x2[1] * G(1, 2);
-        const double a = F00 + F11, b = F10 - F01, nn = std::sqrt(a * a + b * b);
-        const double c = nn > 0 ? a / nn : 1.0, sn = nn > 0 ? b / nn : 0.0;
-        auto& R = out.rotations[k];
-        R(0, 0) = c, R(0, 1) = -sn, R(1, 0) = sn, R(1, 1) = c;
-      }
+      for (int k = 0; k < n; ++k) out.rotations[k] = rotation(deformation_gradient(elements[k], X));
       typename S::Blocks K;
       for (int k = 0; k < n; ++k) {
         const int e = elements[k];
         const auto& G = G_[size_t(e)];
         const double w = w_[size_t(e)];
-        const auto x0 = X.col(T(0, e)), x1 = X.col(T(1, e)), x2 = X.col(T(2, e));
-        const double F00 = x0[0] * G(0, 0) + x1[0] * G(0, 1) + x2[0] * G(0, 2);
-        const double F01 = x0[0] * G(1, 0) + x1[0] * G(1, 1) + x2[0] * G(1, 2);
-        const double F10 = x0[1] * G(0, 0) + x1[1] * G(0, 1) + x2[1] * G(0, 2);
-        const double F11 = x0[1] * G(1, 0) + x1[1] * G(1, 1) + x2[1] * G(1, 2);
+        const typename S::Mat F = deformation_gradient(e, X);
+        const double F00 = F(0, 0), F01 = F(0, 1), F10 = F(1, 0), F11 = F(1, 1);
         const auto& R = out.rotations[k];
         const double c = R(0, 0), sn = R(1, 0);
         // eps = sym(R^T F) - I; P = R (2 mu eps + lambda tr(eps) I).

@@ -65,12 +65,14 @@ void GroundFriction<D>::begin_step(const StepInfo& info, const Points& x, const 
   const int nf = int(vertices_.size());
   if constexpr (D == 2) {
     // The same in 2D, written out: t = R a is a unit vector already (a rotation of the unit
-    // rest axis), and A = mu_n I + (mu_t - mu_n) t t^T. One square root and one division for
-    // R and as many for the speed, per vertex (they bound this loop).
+    // rest axis), and A = mu_n I + (mu_t - mu_n) t t^T. The square roots and divisions of R
+    // and of the speed bound this loop.
     const int* vs = vertices_.data();
     const double mu_n = opt_.mu_normal, dmu = opt_.mu_axial - opt_.mu_normal;
     for (int i = 0; i < nf; ++i) {
       const int j = vs[i];
+      // R in closed form as Elasticity::rotation, with one division instead of two (measured:
+      // 1.5 % of the SCA loop; rotation() itself keeps its rounding, which lesson 06 pins).
       const Mat& F = Fsum[size_t(j)];
       const double a = F(0, 0) + F(1, 1), b = F(1, 0) - F(0, 1), n2 = a * a + b * b;
       const double inv = n2 > 0 ? 1 / std::sqrt(n2) : 0.0;

@@ -565,45 +565,35 @@ template <int D> void Simulation<D>::update_warp() {
   const int nv = int(vert_rot_.size());
   if constexpr (D == 2) {
     // In 2D a rotation is its first column (c, s), and a weighted sum of rotations is
-    // [C -S; S C], whose polar factor is (C, S) normalised: two sums per vertex, not four.
+    // [C -S; S C]: two sums per vertex, not four; the second column follows.
     for (auto& R : vert_rot_) R.col(0).setZero();
     for (size_t k = 0; k < active_.size(); ++k) {
       const int e = active_[k];
-      const double w = elastic_.weight(e), c = elem_rot_[k](0, 0), s = elem_rot_[k](1, 0);
-      for (int a = 0; a <= D; ++a) {
-        auto col = vert_rot_[size_t(T(a, e))].col(0);
-        col[0] += w * c, col[1] += w * s;
-      }
+      const double w = elastic_.weight(e);
+      for (int a = 0; a <= D; ++a) vert_rot_[size_t(T(a, e))].col(0) += w * elem_rot_[k].col(0);
     }
-    for (int j = 0; j < nv; ++j) {
-      typename S::Mat& R = vert_rot_[size_t(j)];
-      const double n2 = R.col(0).squaredNorm();
-      const double inv = vert_weight_[j] > 0 && n2 > 0 ? 1 / std::sqrt(n2) : 0.0;
-      const double c = inv > 0 ? R(0, 0) * inv : 1.0, s = R(1, 0) * inv;
-      R << c, -s, s, c;
-      warp_q_[size_t(j)].noalias() = R * vert_rot_f_[size_t(j)].transpose();
-    }
+    for (auto& R : vert_rot_) R.col(1) << -R(1, 0), R(0, 0);
   } else {
     for (auto& R : vert_rot_) R.setZero();
     for (size_t k = 0; k < active_.size(); ++k) {
       const int e = active_[k];
       for (int a = 0; a <= D; ++a) vert_rot_[T(a, e)] += elastic_.weight(e) * elem_rot_[k];
     }
-    // Each vertex on its own: the same result on any number of threads. (No parallel region at
-    // all for one thread: libgomp allocates a team for every one-thread region.)
-    auto vertex = [&](int j) {
-      if (vert_weight_[j] > 0)
-        vert_rot_[j] = elastic_.rotation(vert_rot_[j]); // the mean's polar factor
-      else
-        vert_rot_[j].setIdentity();
-      warp_q_[j] = vert_rot_[j] * vert_rot_f_[j].transpose();
-    };
-    if (spec_.threads > 1) {
+  }
+  // Each vertex on its own: the same result on any number of threads. (No parallel region at
+  // all for one thread: libgomp allocates a team for every one-thread region.)
+  auto vertex = [&](int j) {
+    if (vert_weight_[j] > 0)
+      vert_rot_[j] = elastic_.rotation(vert_rot_[j]); // the mean's polar factor
+    else
+      vert_rot_[j].setIdentity();
+    warp_q_[j] = vert_rot_[j] * vert_rot_f_[j].transpose();
+  };
+  if (spec_.threads > 1) {
 #pragma omp parallel for num_threads(spec_.threads) schedule(dynamic, 256)
-      for (int j = 0; j < nv; ++j) vertex(j);
-    } else {
-      for (int j = 0; j < nv; ++j) vertex(j);
-    }
+    for (int j = 0; j < nv; ++j) vertex(j);
+  } else {
+    for (int j = 0; j < nv; ++j) vertex(j);
   }
   if (skeleton_)
     for (int b = 0; b < skeleton_->n_bones(); ++b)
@@ -879,20 +869,7 @@ template <int D> void Simulation<D>::step_implicit() {
     // The spline springs' and force fields' damping blocks on that diagonal count as stiffness
     // there: they can only raise the floor (a friction coefficient load / regularize is of the
     // order of the elastic h K_ii in the crawling lessons).
-    double floor = 0;
-    {
-      const Eigen::SparseMatrix<double>& A = A_->matrix();
-      double sum = 0;
-      for (int j = 0; j < int(x_.cols()); ++j)
-        if (const int o = unknowns_->offset(j); o >= 0)
-          for (int d = 0; d < D; ++d) {
-            const double hk =
-                h * std::abs(A.coeff(o + d, o + d) - mass_scale * mass_[j]) / stiff_scale;
-            const double e = hk * std::abs(x_(d, j)) + mass_[j] * std::abs(v_(d, j));
-            sum += e * e;
-          }
-      floor = std::numeric_limits<double>::epsilon() * std::sqrt(sum);
-    }
+    const double floor = round_off_floor(mass_scale, h / stiff_scale, true);
     const typename Skeleton<D>::State q0 =
         skeleton_ ? skeleton_->state() : typename Skeleton<D>::State{};
     auto residual = [&](const Eigen::VectorXd& u, Eigen::VectorXd& r, bool matrix) {
@@ -967,6 +944,24 @@ template <int D> void Simulation<D>::step_implicit() {
   x_ = xt_;
 }
 
+template <int D>
+double Simulation<D>::round_off_floor(double mass_scale, double k_scale, bool velocities) const {
+  // eps |k_scale |A_ii - mass_scale m_i| |x_i| (+ m_i |v_i|)| over the free unknowns, from the
+  // matrix as last assembled: a force computed from absolute positions carries an error of
+  // about eps K_ii |x_i|, a momentum M v about eps m_i |v_i|.
+  const Eigen::SparseMatrix<double>& A = A_->matrix();
+  double sum = 0;
+  for (int j = 0; j < int(x_.cols()); ++j)
+    if (const int o = unknowns_->offset(j); o >= 0)
+      for (int d = 0; d < D; ++d) {
+        double e =
+            k_scale * std::abs(A.coeff(o + d, o + d) - mass_scale * mass_[j]) * std::abs(x_(d, j));
+        if (velocities) e += mass_[j] * std::abs(v_(d, j));
+        sum += e * e;
+      }
+  return std::numeric_limits<double>::epsilon() * std::sqrt(sum);
+}
+
 template <int D> void Simulation<D>::step_static() {
   ACTSPLINE_STAGE(kIntegrate);
   const double t1 = t_ + spec_.dt;
@@ -990,17 +985,6 @@ template <int D> void Simulation<D>::step_static() {
   // of about eps K_ii |x_i| per unknown (measured: the residual stagnates at 0.3-0.4 times this
   // on lesson 01's bar and lesson 08's cylinder). Known once the matrix is assembled.
   double floor = 0;
-  auto round_off_floor = [&] {
-    const Eigen::SparseMatrix<double>& A = A_->matrix();
-    double sum = 0;
-    for (int j = 0; j < int(x_.cols()); ++j)
-      if (const int o = unknowns_->offset(j); o >= 0)
-        for (int d = 0; d < D; ++d) {
-          const double e = A.coeff(o + d, o + d) * std::abs(x_(d, j));
-          sum += e * e;
-        }
-    return std::numeric_limits<double>::epsilon() * std::sqrt(sum);
-  };
   last_solve_ = {false, 0, 0};
   for (int it = 0;; ++it) {
     // Converged when the residual is small against the applied forces (their W^T f is current).
@@ -1018,7 +1002,7 @@ template <int D> void Simulation<D>::step_static() {
     }
     if (it == spec_.static_iterations) break;
     residual(x_, b_, true);
-    floor = round_off_floor();
+    floor = round_off_floor(0.0, 1.0, false);
     factorize();
     factor_plain_ = false;
     du_.setZero(b_.size());

@@ -298,6 +298,9 @@ private:
   void step_symplectic();
   void step_implicit();
   void step_static();
+  /// The Newton residual's round-off floor (SolveStatus::floor, absolute): static solves
+  /// (0, 1, false), implicit steps (1 + h a_M, h / (h b_K + h^2), true).
+  double round_off_floor(double mass_scale, double k_scale, bool velocities) const;
   void check(const char* stage, const Points& x_good) const;
   void check_energy();
   double energy_limit() const;

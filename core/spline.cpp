@@ -223,11 +223,12 @@ template <int D> double Spline<D>::arc(double u0, double u1) const {
   // A budget of rule evaluations, far above what the cusp case needs (two intervals a level to
   // depth 40 in each place where |p'| nearly vanishes): a curve that exhausts it is refused
   // rather than summed for ever.
-  long budget = 64L * sub + 4096;
+  const long rules = 64L * sub + 4096;
+  long budget = rules;
   auto adapt = [&](auto&& self, double lo, double hi, double whole, int depth) -> double {
     const double mid = 0.5 * (lo + hi), left = rule(lo, mid), right = rule(mid, hi);
     if ((budget -= 2) < 0)
-      throw Error("a spline's arc length did not converge in " + std::to_string(64L * sub + 4096) +
+      throw Error("a spline's arc length did not converge in " + std::to_string(rules) +
                   " quadrature rules (its speed |p'| is not resolved)");
     if (depth >= 40 || std::abs(left + right - whole) <= tol * (hi - lo)) return left + right;
     return self(self, lo, mid, left, depth + 1) + self(self, mid, hi, right, depth + 1);
