@@ -316,6 +316,7 @@ LettersSetup build_letters(const json& scene, const std::string& file, const Mat
   src2d::PoseProblem problem;
   try {
     problem = src2d::snake_pose_problem(body);
+    problem.spec.tangent = L["pose_tangent"] == "warped" ? Tangent::Warped : Tangent::Exact;
   } catch (const Error& e) {
     throw SceneError(file, ptr, e.what());
   }

@@ -955,6 +955,8 @@ template <int D> LoadedScene<D> build_scene(const json& j, const std::string& fi
   sc.spec.newton_iterations = in["newton_iterations"];
   sc.spec.newton_tolerance = in["newton_tolerance"];
   sc.spec.static_iterations = in["static_iterations"];
+  if (in.contains("tangent") && !in["tangent"].is_null())
+    sc.spec.tangent = in["tangent"] == "exact" ? Tangent::Exact : Tangent::Warped;
   sc.spec.threads = in["threads"];
   sc.spec.implicit_splines = in["implicit_splines"];
   sc.spec.spline_jacobian = in["spline_jacobian"] == "local"

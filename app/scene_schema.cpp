@@ -300,6 +300,11 @@ Schema make_integrator() {
        integer("newton_iterations", 1, 1, 100, "implicit Euler: Newton steps per step"),
        num("newton_tolerance", 1e-8, "", 0, 1, "relative residual that ends Newton early", true),
        integer("static_iterations", 50, 1, 1000, "static: Newton steps at most"),
+       choice("tangent", nullptr, {"warped", "exact"},
+              "co-rotational stiffness in the matrix: warped R K R^T, or the energy's exact "
+              "Hessian with the rotation's derivative (static solves: the true Hessian, or its "
+              "per-element positive semi-definite projection where that is not definite; "
+              "implicit Euler: the projection); default exact for static, warped for implicit"),
        integer("threads", 1, 1, 256,
                "threads of the element loops (factorisation and solves stay on one thread)"),
        boolean("implicit_splines", true,
@@ -436,6 +441,9 @@ Schema make_letters(const Schema& transfer, const Schema& snake) {
        num("max_crawl", 30.0, "s", 0, 1e6, "a snake curls at this time even if it has not arrived"),
        positive("pose_tolerance", 0.05, "body widths", "pose controller: RMS error to stop at"),
        integer("pose_iterations", 30, 1, 1000, "pose controller: static solves at most"),
+       choice("pose_tangent", "exact", {"exact", "warped"},
+              "pose controller: the co-rotational stiffness of its static solves "
+              "(integrator/tangent)"),
        num("alpha_min", 0.3, "", 0, 1, "pose controller: alpha at least", true)});
 }
 

@@ -129,12 +129,85 @@ template <int D> struct Elasticity<D>::Local {
   typename S::Mat F, R, P;
   double psi = 0;
   Eigen::Matrix<double, D * D, D * D> H; // on vec(F), column-major
+  bool use_H = false;                    // the stiffness is H (Neo-Hookean, exact co-rotational)
 };
+
+namespace {
+
+// Projects a symmetric F-space Hessian onto the positive semi-definite cone (its negative
+// eigenvalues set to zero); untouched where it is positive semi-definite already.
+template <int D> void project_psd(FMat<D>& H) {
+  Eigen::SelfAdjointEigenSolver<FMat<D>> eig(H);
+  if (eig.eigenvalues().minCoeff() < 0)
+    H = eig.eigenvectors() * eig.eigenvalues().cwiseMax(0.0).asDiagonal() *
+        eig.eigenvectors().transpose();
+}
+
+} // namespace
+
+template <int D> bool Elasticity<D>::corotational_hessian(Local& L) const {
+  // psi(F) = mu |F - R|^2 + lambda/2 (tr(R^T F) - D)^2 with R the polar factor of F = R S, so
+  //   P = 2 mu (F - R) + lambda (tr S - D) R,
+  //   dP = 2 mu (dF - dR) + lambda tr(R^T dF) R + lambda (tr S - D) dR,
+  // (d tr(R^T F) = tr(R^T dF): tr(dR^T F) = tr(W^T S) = 0 for dR = R W, W skew, S symmetric).
+  // dR from dF = dR S + R dS: W S + S W = R^T dF - dF^T R =: M, that is in 3D
+  // (tr S I - S) w = axial(M) for W = [w]x, and in 2D (W = theta J) theta tr S = M(1, 0).
+  // tr S I - S has the eigenvalues s_i + s_j (s: singular values of F): singular only for
+  // flattened or inverted elements, where the warped stiffness is used instead.
+  using Mat = typename S::Mat;
+  if (L.F.determinant() <= 0) return false;
+  Mat Sm = L.R.transpose() * L.F;
+  Sm = (0.5 * (Sm + Sm.transpose())).eval();
+  const double trS = Sm.trace();
+  Mat Ainv;
+  if constexpr (D == 3) {
+    const Mat A = trS * Mat::Identity() - Sm;
+    Eigen::SelfAdjointEigenSolver<Mat> eig(A);
+    if (!(eig.eigenvalues().minCoeff() > 1e-6 * (2 * trS / 3))) return false;
+    Ainv = eig.eigenvectors() * eig.eigenvalues().cwiseInverse().asDiagonal() *
+           eig.eigenvectors().transpose();
+  } else {
+    if (!(trS > 0)) return false; // (s_1 + s_2 > 0 whenever det F > 0)
+  }
+  const double k = lambda_ * (trS - D);
+  for (int j = 0; j < D; ++j)
+    for (int i = 0; i < D; ++i) {
+      // dF = e_i e_j^T: R^T dF has column j = R.row(i)^T and is zero elsewhere.
+      Mat RtdF = Mat::Zero();
+      RtdF.col(j) = L.R.row(i).transpose();
+      const Mat M = RtdF - RtdF.transpose();
+      Mat W;
+      if constexpr (D == 3) {
+        const Eigen::Vector3d w = Ainv * Eigen::Vector3d(M(2, 1), M(0, 2), M(1, 0));
+        W << 0, -w.z(), w.y(), w.z(), 0, -w.x(), -w.y(), w.x(), 0;
+      } else {
+        const double theta = M(1, 0) / trS;
+        W << 0, -theta, theta, 0;
+      }
+      const Mat dR = L.R * W;
+      Mat dP = (k - 2 * mu_) * dR + (lambda_ * L.R(i, j)) * L.R;
+      dP(i, j) += 2 * mu_;
+      L.H.col(i + D * j) = Eigen::Map<const Eigen::Matrix<double, D * D, 1>>(dP.data());
+    }
+  return true;
+}
+
+template <int D>
+bool Elasticity<D>::corotational_hessian(int e, const Points& X,
+                                         Eigen::Matrix<double, D * D, D * D>& H) const {
+  Local L;
+  L.F = deformation_gradient(e, X);
+  L.R = rotation(L.F);
+  if (!corotational_hessian(L)) return false;
+  H = L.H;
+  return true;
+}
 
 template <int D>
 void Elasticity<D>::evaluate(int e, const Points& X, bool hessian, Local& L,
-                             const typename S::Mat* guess) const {
+                             const typename S::Mat* guess, Tangent tangent, bool project) const {
   L.F = deformation_gradient(e, X);
+  L.use_H = model_ == ElasticModel::NeoHookean;
   if (model_ == ElasticModel::NeoHookean) {
     const double J = L.F.determinant();
     const typename S::Mat C = cofactor<D>(L.F);
@@ -147,10 +220,7 @@ void Elasticity<D>::evaluate(int e, const Points& X, bool hessian, Local& L,
       const Eigen::Map<const Eigen::Matrix<double, D * D, 1>> g(C.data());
       L.H = mu_ * FMat<D>::Identity() + lambda_nh_ * g * g.transpose() +
             (lambda_nh_ * (J - 1) - mu_) * hessian_of_det<D>(L.F);
-      Eigen::SelfAdjointEigenSolver<FMat<D>> eig(L.H);
-      if (eig.eigenvalues().minCoeff() < 0)
-        L.H = eig.eigenvectors() * eig.eigenvalues().cwiseMax(0.0).asDiagonal() *
-              eig.eigenvectors().transpose();
+      if (project) project_psd<D>(L.H);
     }
     return;
   }
@@ -160,6 +230,12 @@ void Elasticity<D>::evaluate(int e, const Points& X, bool hessian, Local& L,
   const double tr = eps.trace();
   L.P = L.R * (2 * mu_ * eps + lambda_ * tr * S::Mat::Identity());
   L.psi = mu_ * eps.squaredNorm() + 0.5 * lambda_ * tr * tr;
+  if (hessian && tangent == Tangent::Exact && model_ == ElasticModel::Corotational &&
+      corotational_hessian(L)) {
+    L.H = (0.5 * (L.H + L.H.transpose())).eval(); // (symmetric to round-off already)
+    if (project) project_psd<D>(L.H);
+    L.use_H = true;
+  }
 }
 
 template <int D>
@@ -172,7 +248,7 @@ void Elasticity<D>::stiffness_product(int e, const Local& L, const Points& V,
   typename S::Mat Lv = S::Mat::Zero();
   for (int b = 0; b <= D; ++b) Lv += V.col(T(b, e)) * G.col(b).transpose();
   typename S::Mat dP;
-  if (model_ == ElasticModel::NeoHookean) {
+  if (L.use_H) {
     const Eigen::Map<const Eigen::Matrix<double, D * D, 1>> l(Lv.data());
     const Eigen::Matrix<double, D * D, 1> p = L.H * l;
     dP = Eigen::Map<const typename S::Mat>(p.data());
@@ -186,7 +262,7 @@ void Elasticity<D>::stiffness_product(int e, const Local& L, const Points& V,
 template <int D> void Elasticity<D>::blocks(int e, const Local& L, typename S::Blocks& K) const {
   const auto& G = G_[e];
   const double w = w_[e];
-  if (model_ == ElasticModel::NeoHookean) {
+  if (L.use_H) {
     // K_ab(i, j) = w sum_{k,l} g_a(k) H(i + D k, j + D l) g_b(l).
     for (int a = 0; a <= D; ++a) {
       Eigen::Matrix<double, D, D* D> Ha = Eigen::Matrix<double, D, D * D>::Zero();
@@ -222,7 +298,7 @@ void Elasticity<D>::pass(const Points& X, const std::vector<int>& elements, cons
   // Element k alone: its energy, rotation, force columns f and stiffness blocks K.
   auto element = [&](int k, Local& L, Forces& f, typename S::Blocks& K, double& energy) {
     const int e = elements[k];
-    evaluate(e, X, hessian, L, out.warm ? &out.rotations[k] : nullptr);
+    evaluate(e, X, hessian, L, out.warm ? &out.rotations[k] : nullptr, out.tangent, out.project);
     energy = w_[e] * L.psi;
     if (out.rotations)
       out.rotations[k] = model_ == ElasticModel::NeoHookean ? S::Mat::Identity() : L.R;
@@ -250,8 +326,8 @@ void Elasticity<D>::pass(const Points& X, const std::vector<int>& elements, cons
     // that the square roots and divisions of consecutive elements overlap; then each element's
     // stress, forces and blocks. (bench sca: the element stage went
     // from 0.054 to 0.044 ms a step; F is recomputed in the second loop: 12 multiply-adds.)
-    if (model_ == ElasticModel::Corotational && out.rotations && !kv && !out.energy &&
-        (out.threads <= 1 || !out.work || n < 4 * out.threads)) {
+    if (model_ == ElasticModel::Corotational && out.tangent == Tangent::Warped && out.rotations &&
+        !kv && !out.energy && (out.threads <= 1 || !out.work || n < 4 * out.threads)) {
       for (int k = 0; k < n; ++k) out.rotations[k] = rotation(deformation_gradient(elements[k], X));
       typename S::Blocks K;
       for (int k = 0; k < n; ++k) {
@@ -361,9 +437,10 @@ template <int D> void Elasticity<D>::add_forces(const Points& X, Points& Fout) c
 }
 
 template <int D>
-typename Elasticity<D>::ElementMat Elasticity<D>::element_stiffness(int e, const Points& X) const {
+typename Elasticity<D>::ElementMat
+Elasticity<D>::element_stiffness(int e, const Points& X, Tangent tangent, bool project) const {
   Local L;
-  evaluate(e, X, true, L);
+  evaluate(e, X, true, L, nullptr, tangent, project);
   typename S::Blocks K;
   blocks(e, L, K);
   ElementMat M;

@@ -5,9 +5,15 @@
 //   linear:        eps = sym(F) - I                 (P = sigma(eps))
 //   co-rotational: eps = sym(R^T F) - I, R = the rotation closest to F  (P = R sigma(eps))
 // With R from the polar decomposition, P is the exact gradient of psi (McAdams et al. 2011), so
-// the force -w P G is the exact negative gradient of the energy. The stiffness used by implicit
-// steps is the rotated rest stiffness R K_e R^T ("stiffness warping"): symmetric, positive
-// semi-definite, and exact for the linear model.
+// the force -w P G is the exact negative gradient of the energy. Two stiffnesses of the
+// co-rotational model (Tangent):
+//   warped: the rotated rest stiffness R K_e R^T ("stiffness warping"): symmetric, positive
+//           semi-definite, cheap; it leaves out the derivative of R, so Newton converges only
+//           linearly where elements rotate;
+//   exact:  the energy's Hessian, derivative of R included, projected onto the positive
+//           semi-definite cone per element (F-space), with the warped stiffness as the fallback
+//           on inverted or flattened elements (where dR/dF is singular).
+// The linear model's K_e is exact; the Neo-Hookean Hessian is always the exact, projected one.
 #pragma once
 
 #include "core/mesh.hpp"
@@ -26,6 +32,8 @@ namespace actspline {
 /// recovers, which co-rotated linear elasticity does not guarantee.
 enum class ElasticModel { Linear, Corotational, NeoHookean };
 enum class PlaneModel { Stress, Strain }; ///< 2D only: thin slab (stress) or long prism (strain)
+/// The co-rotational stiffness of implicit and static solves (see the top of this file).
+enum class Tangent { Warped, Exact };
 
 struct Material {
   double youngs = 1e5;   ///< Young's modulus E [Pa]
@@ -66,7 +74,15 @@ public:
   /// The element stiffness at X: for the linear model the constant K_e, co-rotational R K_e R^T,
   /// Neo-Hookean the energy's Hessian with its per-element F-space Hessian projected onto the
   /// positive semi-definite cone (exact where that is already positive semi-definite).
-  ElementMat element_stiffness(int e, const Points& X) const;
+  /// `tangent` chooses the co-rotational one (the others ignore it).
+  /// `project` = false leaves the exact Hessians (Neo-Hookean, exact co-rotational) unprojected.
+  ElementMat element_stiffness(int e, const Points& X, Tangent tangent = Tangent::Warped,
+                               bool project = true) const;
+  /// Co-rotational, exact tangent: d vec(P) / d vec(F) of element e at X (column-major vec),
+  /// not projected; false (and H untouched) where the fallback applies: det F <= 0, or in 3D
+  /// a pair of singular values summing to less than 1e-6 of the mean pair sum (a needle). For
+  /// tests and teaching.
+  bool corotational_hessian(int e, const Points& X, Eigen::Matrix<double, D * D, D * D>& H) const;
 
   /// Per-element results of a parallel pass, kept between passes (sized once: no allocation
   /// afterwards). Each thread writes only its own elements' entries; the sums over elements
@@ -91,6 +107,12 @@ public:
     typename S::Mat* rotations = nullptr;
     /// The rotations already hold each element's rotation at a nearby state: start there.
     bool warm = false;
+    /// Co-rotational stiffness (and the Rayleigh product with it): warped or exact.
+    Tangent tangent = Tangent::Warped;
+    /// The exact Hessians (Neo-Hookean, exact co-rotational) projected per element onto the
+    /// positive semi-definite cone. false: the true Hessian, indefinite where elements are
+    /// compressed (for a Newton solve that checks its factorisation and falls back).
+    bool project = true;
     /// OpenMP threads of the per-element work; more than one needs `work` (see Workspace).
     int threads = 1;
     Workspace* work = nullptr;
@@ -143,7 +165,9 @@ private:
   typename S::Mat rotation_3d(const typename S::Mat& F, const typename S::Mat* guess) const;
   struct Local;
   void evaluate(int e, const Points& X, bool hessian, Local& L,
-                const typename S::Mat* guess = nullptr) const;
+                const typename S::Mat* guess = nullptr, Tangent tangent = Tangent::Warped,
+                bool project = true) const;
+  bool corotational_hessian(Local& L) const;
   void stiffness_product(int e, const Local& L, const Points& V,
                          Eigen::Matrix<double, D, D + 1>& kv) const;
   void blocks(int e, const Local& L, typename S::Blocks& K) const;

@@ -111,6 +111,9 @@ Simulation<D>::Simulation(std::shared_ptr<const Mesh<D>> mesh, SimulationSpec<D>
   gravity_force_ = spec_.gravity * mass_.transpose();
   has_external_ = loads_.squaredNorm() > 0 || spec_.gravity.squaredNorm() > 0;
   damping_ = spec_.material.rayleigh_mass > 0 || spec_.material.rayleigh_stiffness > 0;
+  if (spec_.integrator != Integrator::SymplecticEuler)
+    tangent_ = spec_.tangent.value_or(spec_.integrator == Integrator::Static ? Tangent::Exact
+                                                                             : Tangent::Warped);
 
   // Stage (a): bind every spline once, on the rest mesh.
   if (!spec_.splines.empty()) {
@@ -320,6 +323,8 @@ void Simulation<D>::total_force(const Points& x, const Points& v, double t, Poin
     if (use_warp_) pass.rotations = elem_rot_.data(), pass.warm = rotations_warm_;
     rotations_warm_ = use_warp_;
   }
+  pass.tangent = tangent_;
+  pass.project = project_;
   pass.threads = spec_.threads;
   pass.work = &pass_work_;
   const auto t0 = Clock::now();
@@ -509,7 +514,8 @@ void Simulation<D>::assemble_rest(const Points& x, double mass_scale, double spl
     A_->add_joints(mass_scale * Mr);
   }
   if (with_splines) {
-    // Spline springs: -dF_act/dx = W^T H B (H the PSD-projected segment Hessians). Symmetric
+    // Spline springs: -dF_act/dx = W^T H B (H the PSD-projected segment Hessians, or the exact
+    // ones in a static solve's first try: see step_static). Symmetric
     // when B = W (Cholesky); otherwise the exact unsymmetric Jacobian goes to a sparse LU.
     for (size_t si = 0; si < splines_.size(); ++si) {
       const auto& s = splines_[si];
@@ -518,7 +524,8 @@ void Simulation<D>::assemble_rest(const Points& x, double mass_scale, double spl
       s.binding.positions(x, p_); // the segment geometry is always that of the true spline
       for (int i = 0; i + 1 < int(p_.cols()); ++i) {
         const Vec d = p_.col(i + 1) - p_.col(i);
-        typename S::Mat H = spline_k * segment_hessian<D>(d, s.coef.l0[i], s.coef.k[i], s.alpha[i]);
+        typename S::Mat H =
+            spline_k * segment_hessian<D>(d, s.coef.l0[i], s.coef.k[i], s.alpha[i], project_);
         if (s.damped && spline_c != 0) H += spline_c * segment_damping<D>(d, s.coef.c[i]);
         A_->add_group(groups[size_t(i)], H, x_);
       }
@@ -962,13 +969,31 @@ double Simulation<D>::round_off_floor(double mass_scale, double k_scale, bool ve
   return std::numeric_limits<double>::epsilon() * std::sqrt(sum);
 }
 
+template <int D> double Simulation<D>::potential(const Points& x, double* scale) {
+  // Pi(x) = E_elastic(x) + sum of the splines' spring energies at p = B x - (loads + gravity)
+  // . (x - X): its gradient is minus the static residual when W = B (see step_static).
+  const double elastic = elastic_.energy(x);
+  double springs = 0;
+  Points p;
+  for (const auto& s : splines_)
+    if (s.active) {
+      s.binding.positions(x, p);
+      springs += actspline::spline_energy<D>(p, s.coef, s.alpha);
+    }
+  Points f = loads_;
+  if (spec_.gravity.squaredNorm() > 0) f += gravity_force_;
+  const double work = (f.array() * (x - mesh_->rest()).array()).sum();
+  if (scale) *scale = std::abs(elastic) + std::abs(springs) + std::abs(work);
+  return elastic + springs - work;
+}
+
 template <int D> void Simulation<D>::step_static() {
   ACTSPLINE_STAGE(kIntegrate);
   const double t1 = t_ + spec_.dt;
   if (!A_) build_matrix();
-  // Newton on f(x) = 0 with the (warped) stiffness plus a tiny mass shift mu M that keeps the
-  // matrix definite for free bodies; self-equilibrated spline forces have no component along the
-  // rigid modes, so the shift does not move the solution.
+  // Newton on f(x) = 0 with the stiffness of spec_.tangent plus a tiny mass shift mu M that
+  // keeps the matrix definite for free bodies; self-equilibrated spline forces have no
+  // component along the rigid modes, so the shift does not move the solution.
   const double mu =
       1e-10 * elastic_.element_stiffness(0, x_).diagonal().mean() / (mass_.mean() + 1e-300);
   vt_.setZero(D, x_.cols());
@@ -981,6 +1006,20 @@ template <int D> void Simulation<D>::step_static() {
     return r.norm();
   };
   double rn = residual(x_, b_, false), ref = 0;
+  // The line search's merit: the potential energy where the residual is its gradient (no force
+  // fields or bones, every spline with W = B), otherwise the residual norm. Energy is what a
+  // Newton step with a positive definite matrix is sure to decrease; the residual norm is not.
+  bool by_energy = fields_.empty() && !skeleton_;
+  for (const auto& sp : splines_) by_energy = by_energy && sp.binding.same_operator;
+  double scale = 0, pi = by_energy ? potential(x_, &scale) : 0;
+  // The exact tangent: the true Hessian first (Newton converges quadratically where the body
+  // is stable, though compressed elements have indefinite Hessians of their own); where its
+  // factorisation fails (not positive definite) or its step does not descend, the Hessian
+  // projected per element (positive semi-definite: a descent direction, linear convergence).
+  // (Only CHOLMOD's Cholesky tells an indefinite matrix by failing; with the other solvers the
+  // projected Hessian is used throughout.)
+  const bool exact = tangent_ == Tangent::Exact && !elastic_.is_linear() &&
+                     solver_.kind() == LinearSolver::Kind::Cholmod;
   // The residual's round-off floor: a force computed from absolute positions x carries an error
   // of about eps K_ii |x_i| per unknown (measured: the residual stagnates at 0.3-0.4 times this
   // on lesson 01's bar and lesson 08's cylinder). Known once the matrix is assembled.
@@ -1001,28 +1040,55 @@ template <int D> void Simulation<D>::step_static() {
       break;
     }
     if (it == spec_.static_iterations) break;
-    residual(x_, b_, true);
-    floor = round_off_floor(0.0, 1.0, false);
-    factorize();
-    factor_plain_ = false;
-    du_.setZero(b_.size());
-    solver_.solve(b_, du_);
-    ++timing_.solves;
+    for (bool project : {!exact, true}) {
+      project_ = project;
+      residual(x_, b_, true);
+      floor = round_off_floor(0.0, 1.0, false);
+      if (!project) {
+        const auto t0 = Clock::now();
+        const bool ok = solver_.factorize(A_->matrix());
+        timing_.factor_s += std::chrono::duration<double>(Clock::now() - t0).count();
+        ++timing_.factorizations;
+        if (!ok) continue; // not positive definite: project
+        factor_valid_ = factor_current_ = true;
+      } else {
+        factorize();
+        if (exact) ++last_solve_.projected;
+      }
+      factor_plain_ = false;
+      du_.setZero(b_.size());
+      solver_.solve(b_, du_);
+      ++timing_.solves;
+      // A descent direction of the potential: b . du > 0 (b is minus its gradient).
+      if (!project && by_energy && !(b_.dot(du_) > 0)) continue;
+      break;
+    }
+    project_ = true;
     enforce_limits(du_, 1.0, false);
     ++timing_.newton_iterations;
-    // Backtracking on the residual norm.
+    // Backtracking: on the potential (Armijo) while its decrease is above its round-off, then
+    // on the residual norm.
+    const double slope = b_.dot(du_); // -dPi/ds at s = 0
+    const bool energy = by_energy && slope > 1e-10 * scale;
     const typename Skeleton<D>::State q0 =
         skeleton_ ? skeleton_->state() : typename Skeleton<D>::State{};
-    double s = 1.0, rt = 0;
+    double s = 1.0, rt = 0, pt = pi;
     for (int ls = 0; ls < 12; ++ls, s *= 0.5) {
       if (skeleton_) skeleton_->set_state(q0);
       move(du_, s, xt_);
       rt = residual(xt_, r_, false);
-      if (rt < rn || ls == 11) break;
+      if (energy) {
+        pt = potential(xt_, &scale);
+        if (pt <= pi - 1e-4 * s * slope || ls == 11) break;
+      } else if (rt < rn || ls == 11) {
+        break;
+      }
     }
+    if (by_energy && !energy) pt = potential(xt_, &scale);
     x_ = xt_;
     b_ = r_;
     rn = rt;
+    pi = pt;
   }
   last_solve_.residual = rn / ref;
   last_solve_.floor = floor / ref;

@@ -79,6 +79,10 @@ template <int D> struct SimulationSpec {
   /// one force evaluation per trial (and one more per step); off: the plain steps.
   bool newton_line_search = false;
   int static_iterations = 50; ///< static: Newton steps at most per solve
+  /// The co-rotational stiffness in the matrix of implicit and static solves (core/
+  /// elasticity.hpp): unset, exact for static solves (Newton converges quadratically) and
+  /// warped for implicit steps (cheaper per step; one Newton step rarely needs more).
+  std::optional<Tangent> tangent;
   /// Implicit Euler: include the spline springs in the system matrix through W^T H B (stable for
   /// stiff splines; the matrix then changes every step). Static solves always include them.
   bool implicit_splines = true;
@@ -254,6 +258,9 @@ public:
     /// Converged at the floor: newton_tolerance asked for less than the floor, and the residual
     /// reached the floor instead (as exact as double precision allows at these positions).
     bool at_floor = false;
+    /// Static solves with the exact tangent: Newton steps that used the per-element projected
+    /// Hessian because the true one was not positive definite or did not descend.
+    int projected = 0;
   };
   const SolveStatus& last_solve() const { return last_solve_; }
   /// (stage or work, reason) pairs for what this scene does not need.
@@ -298,6 +305,9 @@ private:
   void step_symplectic();
   void step_implicit();
   void step_static();
+  /// The static potential at x (elastic + spline springs - work of loads and gravity), and in
+  /// `scale` the sum of its terms' magnitudes (its round-off is about eps times that).
+  double potential(const Points& x, double* scale);
   /// The Newton residual's round-off floor (SolveStatus::floor, absolute): static solves
   /// (0, 1, false), implicit steps (1 + h a_M, h / (h b_K + h^2), true).
   double round_off_floor(double mass_scale, double k_scale, bool velocities) const;
@@ -311,6 +321,8 @@ private:
   std::shared_ptr<const Mesh<D>> mesh_;
   SimulationSpec<D> spec_;
   Elasticity<D> elastic_;
+  Tangent tangent_ = Tangent::Warped; // spec_.tangent resolved for the integrator
+  bool project_ = true;               // exact Hessians projected (Elasticity::Pass::project)
   typename Elasticity<D>::Workspace pass_work_; // per-element results of a parallel pass
   std::unique_ptr<Skeleton<D>> skeleton_;
   std::unique_ptr<Unknowns<D>> unknowns_;

@@ -41,11 +41,11 @@ double spline_energy(const typename Simplex<D>::Points& P, const SegmentCoeffici
 
 template <int D>
 typename Simplex<D>::Mat segment_hessian(const typename Simplex<D>::Vec& d, double l0, double k,
-                                         double alpha) {
+                                         double alpha, bool project) {
   using Mat = typename Simplex<D>::Mat;
   const double l = d.norm();
   const Mat ee = d * d.transpose() / (l * l);
-  const double transverse = std::max(0.0, 1.0 - alpha * l0 / l);
+  const double transverse = project ? std::max(0.0, 1.0 - alpha * l0 / l) : 1.0 - alpha * l0 / l;
   return k * (ee + transverse * (Mat::Identity() - ee));
 }
 
@@ -60,7 +60,8 @@ typename Simplex<D>::Mat segment_damping(const typename Simplex<D>::Vec& d, doub
                                  Simplex<D>::Points&);                                             \
   template double spline_energy<D>(const Simplex<D>::Points&, const SegmentCoefficients&,          \
                                    const Eigen::VectorXd&);                                        \
-  template Simplex<D>::Mat segment_hessian<D>(const Simplex<D>::Vec&, double, double, double);     \
+  template Simplex<D>::Mat segment_hessian<D>(const Simplex<D>::Vec&, double, double, double,      \
+                                              bool);                                               \
   template Simplex<D>::Mat segment_damping<D>(const Simplex<D>::Vec&, double);
 ACTSPLINE_INSTANTIATE(2)
 ACTSPLINE_INSTANTIATE(3)

@@ -33,10 +33,10 @@ double spline_energy(const typename Simplex<D>::Points& P, const SegmentCoeffici
 /// The D x D block H of segment i's spring Hessian, projected to be positive semi-definite:
 /// d^2 E_i / d(p_i, p_{i+1})^2 = [H, -H; -H, H],  H = k (e e^T + max(0, 1 - alpha l0 / l)(I - e
 /// e^T)). Without the max() this is the exact Hessian; the projection drops the negative transverse
-/// stiffness of a compressed spring.
+/// stiffness of a compressed spring (`project` = false keeps it: the exact Hessian).
 template <int D>
 typename Simplex<D>::Mat segment_hessian(const typename Simplex<D>::Vec& d, double l0, double k,
-                                         double alpha);
+                                         double alpha, bool project = true);
 
 /// The segment's damping Jacobian block: c e e^T (same [C, -C; -C, C] pattern).
 template <int D>

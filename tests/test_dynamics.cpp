@@ -724,3 +724,148 @@ TEST_CASE_TEMPLATE("linear material: Rayleigh damping acts in every Newton itera
   CHECK(std::abs(four - one) <= 0.05 * one);
   CHECK(four < 0.9 * undamped);
 }
+
+namespace {
+
+/// Cook's membrane, in metres: the tapered panel (0, 0), (0.48, 0.44), (0.48, 0.60), (0, 0.44)
+/// on an n x n grid of quadrilaterals (two triangles each), clamped at x = 0 and sheared by a
+/// vertical load on the free edge (its vertices sharing `load` N as the edge's integral would).
+SimulationSpec<2> cook(int n, double load, std::shared_ptr<const Mesh<2>>& mesh) {
+  Eigen::Matrix2Xd X(2, (n + 1) * (n + 1));
+  Eigen::Matrix3Xi T(3, 2 * n * n);
+  auto id = [n](int i, int j) { return j * (n + 1) + i; };
+  for (int j = 0; j <= n; ++j)
+    for (int i = 0; i <= n; ++i) {
+      const double u = double(i) / n, v = double(j) / n, lo = 0.44 * u, hi = 0.44 + 0.16 * u;
+      X.col(id(i, j)) << 0.48 * u, lo + (hi - lo) * v;
+    }
+  for (int j = 0, e = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) {
+      T.col(e++) << id(i, j), id(i + 1, j), id(i + 1, j + 1);
+      T.col(e++) << id(i, j), id(i + 1, j + 1), id(i, j + 1);
+    }
+  mesh = std::make_shared<const Mesh<2>>(X, T);
+  SimulationSpec<2> spec;
+  spec.material.youngs = 1e5;
+  spec.material.poisson = 0.3;
+  spec.material.thickness = 1.0;
+  spec.material.plane = PlaneModel::Strain;
+  spec.integrator = Integrator::Static;
+  spec.loads = test::Points<2>::Zero(2, X.cols());
+  for (int j = 0; j <= n; ++j) {
+    spec.pinned.push_back(id(0, j));
+    spec.loads(1, id(n, j)) = load / n * (j == 0 || j == n ? 0.5 : 1.0);
+  }
+  return spec;
+}
+
+/// The soft cantilever of issue 15, smaller: a 1 m x 0.1 m x 0.1 m box of 16 x 3 x 3 cells
+/// (864 tets), E = 1e5 Pa, pinned at x = 0, hanging under gravity along -z (the tip sags to
+/// about z = -1 m).
+SimulationSpec<3> soft_cantilever(std::shared_ptr<const Mesh<3>>& mesh) {
+  mesh = test::bar<3>(1, 0.1, 0.1, 16, 3);
+  SimulationSpec<3> spec;
+  spec.material.youngs = 1e5;
+  spec.material.poisson = 0.3;
+  spec.integrator = Integrator::Static;
+  spec.gravity[2] = -9.81;
+  for (int v = 0; v < mesh->n_vertices(); ++v)
+    if (mesh->rest()(0, v) == 0.0) spec.pinned.push_back(v);
+  return spec;
+}
+
+/// A 2D bar pinned at x = 0 with a spline along its upper side contracted to alpha 0.6: it
+/// curls up, compressing the lower side (consistent transfer, so W = B and the potential is
+/// the line search's merit; the springs' exact Hessian is in the matrix).
+SimulationSpec<2> curling_bar(std::shared_ptr<const Mesh<2>>& mesh) {
+  mesh = test::bar<2>(1, 0.1, 0.1, 40, 4);
+  SimulationSpec<2> spec;
+  spec.material.youngs = 1e5;
+  spec.material.thickness = 0.1;
+  spec.integrator = Integrator::Static;
+  test::Vec<2> a(0.05, 0.03), b(0.95, 0.03);
+  spec.splines.push_back(
+      spline<2>(test::segment_points<2>(a, b, 30), Transfer::Consistent, 0.04, 300, 0, 0.6));
+  for (int v = 0; v < mesh->n_vertices(); ++v)
+    if (mesh->rest()(0, v) == 0.0) spec.pinned.push_back(v);
+  return spec;
+}
+
+/// One static step from rest with at most `cap` Newton iterations.
+template <int D> struct StaticSolve {
+  typename Simulation<D>::SolveStatus status;
+  test::Points<D> x;
+};
+template <int D>
+StaticSolve<D> static_solve(std::shared_ptr<const Mesh<D>> mesh, SimulationSpec<D> spec,
+                            Tangent tangent, int cap) {
+  spec.tangent = tangent;
+  spec.static_iterations = cap;
+  spec.newton_tolerance = 1e-10;
+  Simulation<D> sim(mesh, spec);
+  sim.step();
+  return {sim.last_solve(), sim.x()};
+}
+
+/// The exact tangent against the warped one on one static problem: the same equilibrium, at
+/// most `most` Newton steps and a third of the warped tangent's, and quadratic convergence at
+/// the end.
+template <int D>
+void check_exact_tangent(const std::string& what, std::shared_ptr<const Mesh<D>> mesh,
+                         const SimulationSpec<D>& spec, int most) {
+  CAPTURE(what);
+  const StaticSolve<D> warped = static_solve<D>(mesh, spec, Tangent::Warped, 1000);
+  const StaticSolve<D> exact = static_solve<D>(mesh, spec, Tangent::Exact, 1000);
+  REQUIRE(warped.status.converged);
+  REQUIRE(exact.status.converged);
+  const double size = (mesh->upper() - mesh->lower()).norm();
+  const double u = (exact.x - mesh->rest()).cwiseAbs().maxCoeff();
+  CHECK(u > 0.1 * size); // a large deformation: rotations matter
+  CHECK((exact.x - warped.x).cwiseAbs().maxCoeff() <= 1e-7 * size);
+  const int n = exact.status.iterations;
+  CHECK(n <= most);
+  CHECK(warped.status.iterations >= 3 * n);
+  // The residual after each of the first n - 1 steps (a run capped there).
+  std::vector<double> r;
+  for (int cap = 1; cap < n; ++cap)
+    r.push_back(static_solve<D>(mesh, spec, Tangent::Exact, cap).status.residual);
+  r.push_back(exact.status.residual);
+  // From the last residual above 1e-2 on (the energy line search does not make the residual
+  // monotone before that), each step squares it: r_(k+1) <= 100 r_k^2 while r_k > 1e-6 (below,
+  // the square is under the round-off floor). Linear convergence at a rate of 0.3 fails this
+  // once r < 3e-3.
+  int first = n - 1;
+  while (first > 0 && r[size_t(first - 1)] <= 1e-2) --first;
+  int quadratic = 0;
+  for (int k = first; k + 1 < n; ++k)
+    if (r[size_t(k)] > 1e-6) {
+      CHECK(r[size_t(k + 1)] <= 100 * r[size_t(k)] * r[size_t(k)]);
+      ++quadratic;
+    }
+  CHECK(quadratic >= 1);
+  std::ostringstream os;
+  for (double v : r) os << " " << v;
+  MESSAGE(what, ": Newton steps warped ", warped.status.iterations, ", exact ", n, " (",
+          exact.status.projected, " with the projected Hessian); relative residuals:", os.str());
+}
+
+} // namespace
+
+TEST_CASE("static solves with the exact co-rotational tangent converge quadratically to the "
+          "warped tangent's equilibrium") {
+  {
+    std::shared_ptr<const Mesh<2>> mesh;
+    const SimulationSpec<2> spec = cook(16, 3000, mesh);
+    check_exact_tangent<2>("Cook's membrane 16 x 16, 3000 N", mesh, spec, 10);
+  }
+  {
+    std::shared_ptr<const Mesh<2>> mesh;
+    const SimulationSpec<2> spec = curling_bar(mesh);
+    check_exact_tangent<2>("2D bar curled by a spline at alpha 0.6", mesh, spec, 25);
+  }
+  {
+    std::shared_ptr<const Mesh<3>> mesh;
+    const SimulationSpec<3> spec = soft_cantilever(mesh);
+    check_exact_tangent<3>("soft 3D cantilever under gravity, 864 tets", mesh, spec, 20);
+  }
+}

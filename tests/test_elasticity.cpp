@@ -3,7 +3,8 @@
 // the force Jacobian, the rest state is stress-free, co-rotation removes rigid rotations, affine
 // states pass the patch test, a uniform stretch stores the energy density of continuum
 // elasticity, and the Neo-Hookean model linearises to linear elasticity, handles inverted
-// elements and has a positive semi-definite stiffness.
+// elements and has a positive semi-definite stiffness; the co-rotational exact tangent is the
+// force Jacobian, its projection positive semi-definite, and inverted elements fall back.
 #include <doctest/doctest.h>
 
 #include "core/elasticity.hpp"
@@ -90,12 +91,13 @@ template <int D> test::Points<D> affine(const Mesh<D>& mesh, const test::Mat<D>&
 }
 
 template <int D>
-Eigen::MatrixXd assemble_stiffness(const Elasticity<D>& el, const test::Points<D>& X) {
+Eigen::MatrixXd assemble_stiffness(const Elasticity<D>& el, const test::Points<D>& X,
+                                   Tangent tangent = Tangent::Warped, bool project = true) {
   const auto& mesh = el.mesh();
   const int n = D * mesh.n_vertices();
   Eigen::MatrixXd K = Eigen::MatrixXd::Zero(n, n);
   for (int e = 0; e < mesh.n_elements(); ++e) {
-    const auto Ke = el.element_stiffness(e, X);
+    const auto Ke = el.element_stiffness(e, X, tangent, project);
     for (int a = 0; a <= D; ++a)
       for (int b = 0; b <= D; ++b)
         K.block(D * mesh.elements()(a, e), D * mesh.elements()(b, e), D, D) +=
@@ -413,5 +415,100 @@ TEST_CASE_TEMPLATE("an element pass that keeps rotations gives the plain pass's 
     }
     CHECK(worst <= 1e-12 * scale);
     CHECK(rot <= 1e-12);
+  }
+}
+
+TEST_CASE_TEMPLATE("co-rotational exact tangent: the finite-difference -dF/dx stretched or "
+                   "compressed and PSD when projected (the warped stiffness on inverted elements)",
+                   T, D2, D3) {
+  constexpr int D = T::value;
+  const auto mesh = small_body<D>(2, 2);
+  for (const Case& c : cases<D>({ElasticModel::Corotational})) {
+    CAPTURE(c.name);
+    const Elasticity<D> el(*mesh, c.material);
+    const std::function<test::Points<D>(const test::Points<D>&)> F = [&](const test::Points<D>& X) {
+      return forces(el, X);
+    };
+    auto rel = [](const Eigen::MatrixXd& A, const Eigen::MatrixXd& B) {
+      return (A - B).cwiseAbs().maxCoeff() / B.cwiseAbs().maxCoeff();
+    };
+    // Stretched (every singular value above 1) and rotated by 0.7 rad: each element's Hessian is
+    // positive definite, so the projection leaves it alone and the tangent is the exact Jacobian;
+    // the warped stiffness R K R^T misses dR/dF and is visibly off.
+    test::Mat<D> S = 1.15 * test::Mat<D>::Identity();
+    S(0, 1) = S(1, 0) = 0.04;
+    const test::Points<D> X = affine<D>(*mesh, test::rotation<D>(0.7) * S) +
+                              test::random_field<D>(mesh->n_vertices(), 5, 0.002);
+    const Eigen::MatrixXd J = -test::fd_jacobian<D>(F, X, 1e-6);
+    CHECK(rel(assemble_stiffness(el, X, Tangent::Exact), J) <= 1e-6);
+    CHECK(rel(assemble_stiffness(el, X, Tangent::Warped), J) >= 1e-2);
+    // Compressed (singular values about 0.85): the true Hessian is still the Jacobian, but it
+    // is indefinite (the twist modes soften under compression); projected per element it is
+    // symmetric positive semi-definite and no longer the Jacobian.
+    const test::Points<D> Xc = affine<D>(*mesh, 0.85 * test::rotation<D>(-0.5) * S / 1.15) +
+                               test::random_field<D>(mesh->n_vertices(), 6, 0.002);
+    const Eigen::MatrixXd Jc = -test::fd_jacobian<D>(F, Xc, 1e-6);
+    const Eigen::MatrixXd Kt = assemble_stiffness(el, Xc, Tangent::Exact, false);
+    CHECK(rel(Kt, Jc) <= 1e-6);
+    bool indefinite = false;
+    for (int e = 0; e < mesh->n_elements(); ++e) {
+      const auto Ke = el.element_stiffness(e, Xc, Tangent::Exact, false);
+      indefinite = indefinite ||
+                   Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(Ke).eigenvalues().minCoeff() <
+                       -1e-3 * Ke.cwiseAbs().maxCoeff();
+    }
+    CHECK(indefinite);
+    const Eigen::MatrixXd Kp = assemble_stiffness(el, Xc, Tangent::Exact);
+    CHECK((Kp - Kp.transpose()).cwiseAbs().maxCoeff() <= 1e-9 * Kp.cwiseAbs().maxCoeff());
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(0.5 * (Kp + Kp.transpose()));
+    CHECK(eig.eigenvalues().minCoeff() >= -1e-9 * Kp.cwiseAbs().maxCoeff());
+    CHECK(rel(Kp, Jc) >= 1e-3);
+    // The F-space Hessian itself, at element 0 of the compressed state: its columns are the
+    // central differences of P(F) on a one-element body, P = -f G^T (G G^T)^-1 / w from the
+    // element's force columns f = -w P G.
+    {
+      const auto& Tm = mesh->elements();
+      Eigen::Matrix<double, D * D, D * D> H;
+      REQUIRE(el.corotational_hessian(0, Xc, H));
+      // P from the element's forces: f = -w P G, G G^T invertible -> P = -f G^T (G G^T)^-1 / w.
+      Eigen::Matrix<double, D, D + 1> G; // shape-function gradients at rest
+      {
+        test::Mat<D> Dm;
+        for (int k = 0; k < D; ++k)
+          Dm.col(k) = mesh->rest().col(Tm(k + 1, 0)) - mesh->rest().col(Tm(0, 0));
+        G.template rightCols<D>() = Dm.inverse().transpose();
+        G.col(0) = -G.template rightCols<D>().rowwise().sum();
+      }
+      typename Mesh<D>::Elements T1(D + 1, 1);
+      test::Points<D> X1(D, D + 1);
+      for (int k = 0; k <= D; ++k) T1(k, 0) = k, X1.col(k) = mesh->rest().col(Tm(k, 0));
+      const Mesh<D> one(X1, T1);
+      const Elasticity<D> el1(one, c.material);
+      const test::Mat<D> F0 = el.deformation_gradient(0, Xc);
+      auto P_of = [&](const test::Mat<D>& Fm) {
+        const test::Points<D> Y = Fm * X1;
+        test::Points<D> f = test::Points<D>::Zero(D, D + 1);
+        el1.add_forces(Y, f);
+        return test::Mat<D>(-f * G.transpose() * (G * G.transpose()).inverse() / el1.weight(0));
+      };
+      Eigen::Matrix<double, D * D, D * D> Hfd;
+      const double h = 1e-6;
+      for (int j = 0; j < D * D; ++j) {
+        test::Mat<D> dF = test::Mat<D>::Zero();
+        dF.data()[j] = h;
+        const test::Mat<D> dP = (P_of(F0 + dF) - P_of(F0 - dF)) / (2 * h);
+        Hfd.col(j) = Eigen::Map<const Eigen::Matrix<double, D * D, 1>>(dP.data());
+      }
+      CHECK((H - Hfd).cwiseAbs().maxCoeff() <= 1e-6 * H.cwiseAbs().maxCoeff());
+    }
+    // Inverted (mirrored): no exact Hessian there; the element falls back to R K R^T.
+    test::Points<D> Xm = X;
+    Xm.row(1) *= -1;
+    Eigen::Matrix<double, D * D, D * D> H;
+    for (int e = 0; e < mesh->n_elements(); ++e) {
+      REQUIRE(el.det_F(e, Xm) < 0);
+      CHECK_FALSE(el.corotational_hessian(e, Xm, H));
+      CHECK(el.element_stiffness(e, Xm, Tangent::Exact) == el.element_stiffness(e, Xm));
+    }
   }
 }
