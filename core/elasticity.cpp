@@ -145,28 +145,33 @@ template <int D> void project_psd(FMat<D>& H) {
 
 } // namespace
 
-template <int D> bool Elasticity<D>::corotational_hessian(Local& L) const {
+template <int D> bool Elasticity<D>::corotational_hessian(Local& L, bool project) const {
   // psi(F) = mu |F - R|^2 + lambda/2 (tr(R^T F) - D)^2 with R the polar factor of F = R S, so
   //   P = 2 mu (F - R) + lambda (tr S - D) R,
   //   dP = 2 mu (dF - dR) + lambda tr(R^T dF) R + lambda (tr S - D) dR,
   // (d tr(R^T F) = tr(R^T dF): tr(dR^T F) = tr(W^T S) = 0 for dR = R W, W skew, S symmetric).
   // dR from dF = dR S + R dS: W S + S W = R^T dF - dF^T R =: M, that is in 3D
   // (tr S I - S) w = axial(M) for W = [w]x, and in 2D (W = theta J) theta tr S = M(1, 0).
-  // tr S I - S has the eigenvalues s_i + s_j (s: singular values of F): singular only for
-  // flattened or inverted elements, where the warped stiffness is used instead.
+  // tr S I - S has the eigenvalues s_i + s_j (s: singular values of F, the eigenvalues of S):
+  // singular only for inverted elements or needles, where the warped stiffness is used instead.
   using Mat = typename S::Mat;
   if (L.F.determinant() <= 0) return false;
   Mat Sm = L.R.transpose() * L.F;
   Sm = (0.5 * (Sm + Sm.transpose())).eval();
   const double trS = Sm.trace();
-  Mat Ainv;
+  // Pair sums s_i + s_j and, in 3D, the eigenvectors V of S (those of tr S I - S too): pair k is
+  // the two singular values other than s_k.
+  Eigen::Matrix<double, D == 3 ? 3 : 1, 1> pair;
+  Mat V = Mat::Identity(), Ainv;
   if constexpr (D == 3) {
-    const Mat A = trS * Mat::Identity() - Sm;
-    Eigen::SelfAdjointEigenSolver<Mat> eig(A);
-    if (!(eig.eigenvalues().minCoeff() > 1e-6 * (2 * trS / 3))) return false;
-    Ainv = eig.eigenvectors() * eig.eigenvalues().cwiseInverse().asDiagonal() *
-           eig.eigenvectors().transpose();
+    Eigen::SelfAdjointEigenSolver<Mat> eig;
+    eig.computeDirect(trS * Mat::Identity() - Sm);
+    pair = eig.eigenvalues();
+    V = eig.eigenvectors();
+    if (!(pair.minCoeff() > 1e-6 * (2 * trS / 3))) return false;
+    Ainv = V * pair.cwiseInverse().asDiagonal() * V.transpose();
   } else {
+    pair[0] = trS;
     if (!(trS > 0)) return false; // (s_1 + s_2 > 0 whenever det F > 0)
   }
   const double k = lambda_ * (trS - D);
@@ -189,16 +194,41 @@ template <int D> bool Elasticity<D>::corotational_hessian(Local& L) const {
       dP(i, j) += 2 * mu_;
       L.H.col(i + D * j) = Eigen::Map<const Eigen::Matrix<double, D * D, 1>>(dP.data());
     }
+  L.H = (0.5 * (L.H + L.H.transpose())).eval(); // (symmetric to round-off already)
+  if (project) {
+    // The eigensystem in closed form (Smith et al. 2019, "Analytic eigensystems for isotropic
+    // distortion energies"): with F = U Sigma V^T, the flips and the scalings have the
+    // eigenvalues 2 mu and those of 2 mu I + lambda 1 1^T (positive); only the twists
+    // T_ij = U (e_i e_j^T - e_j e_i^T) V^T / sqrt 2 can be negative, with the eigenvalue
+    // (psi_i + psi_j) / (s_i + s_j) = 2 mu - 2 (2 mu - lambda (tr S - D)) / (s_i + s_j): negative
+    // under compression. Projection removes those: H -= lambda_ij t t^T, t = vec(T_ij).
+    const Mat U = L.R * V;
+    for (int p = 0; p < pair.size(); ++p) {
+      const double ev = 2 * mu_ - 2 * (2 * mu_ - k) / pair[p];
+      if (ev >= 0) continue;
+      Mat T;
+      if constexpr (D == 3) {
+        const int a = (p + 1) % 3, b = (p + 2) % 3;
+        T = (U.col(a) * V.col(b).transpose() - U.col(b) * V.col(a).transpose()) / std::sqrt(2.0);
+      } else {
+        T << 0, -1, 1, 0;
+        T = (L.R * T / std::sqrt(2.0)).eval();
+      }
+      const Eigen::Map<const Eigen::Matrix<double, D * D, 1>> t(T.data());
+      L.H.noalias() -= ev * t * t.transpose();
+    }
+  }
   return true;
 }
 
 template <int D>
 bool Elasticity<D>::corotational_hessian(int e, const Points& X,
-                                         Eigen::Matrix<double, D * D, D * D>& H) const {
+                                         Eigen::Matrix<double, D * D, D * D>& H,
+                                         bool project) const {
   Local L;
   L.F = deformation_gradient(e, X);
   L.R = rotation(L.F);
-  if (!corotational_hessian(L)) return false;
+  if (!corotational_hessian(L, project)) return false;
   H = L.H;
   return true;
 }
@@ -230,12 +260,8 @@ void Elasticity<D>::evaluate(int e, const Points& X, bool hessian, Local& L,
   const double tr = eps.trace();
   L.P = L.R * (2 * mu_ * eps + lambda_ * tr * S::Mat::Identity());
   L.psi = mu_ * eps.squaredNorm() + 0.5 * lambda_ * tr * tr;
-  if (hessian && tangent == Tangent::Exact && model_ == ElasticModel::Corotational &&
-      corotational_hessian(L)) {
-    L.H = (0.5 * (L.H + L.H.transpose())).eval(); // (symmetric to round-off already)
-    if (project) project_psd<D>(L.H);
-    L.use_H = true;
-  }
+  L.use_H = hessian && tangent == Tangent::Exact && model_ == ElasticModel::Corotational &&
+            corotational_hessian(L, project);
 }
 
 template <int D>

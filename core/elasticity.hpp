@@ -78,11 +78,13 @@ public:
   /// `project` = false leaves the exact Hessians (Neo-Hookean, exact co-rotational) unprojected.
   ElementMat element_stiffness(int e, const Points& X, Tangent tangent = Tangent::Warped,
                                bool project = true) const;
-  /// Co-rotational, exact tangent: d vec(P) / d vec(F) of element e at X (column-major vec),
-  /// not projected; false (and H untouched) where the fallback applies: det F <= 0, or in 3D
+  /// Co-rotational, exact tangent: d vec(P) / d vec(F) of element e at X (column-major vec);
+  /// false (and H untouched) where the fallback applies: det F <= 0, or in 3D
   /// a pair of singular values summing to less than 1e-6 of the mean pair sum (a needle). For
   /// tests and teaching.
-  bool corotational_hessian(int e, const Points& X, Eigen::Matrix<double, D * D, D * D>& H) const;
+  /// With `project`, its projection onto the positive semi-definite cone, in closed form.
+  bool corotational_hessian(int e, const Points& X, Eigen::Matrix<double, D * D, D * D>& H,
+                            bool project = false) const;
 
   /// Per-element results of a parallel pass, kept between passes (sized once: no allocation
   /// afterwards). Each thread writes only its own elements' entries; the sums over elements
@@ -167,7 +169,7 @@ private:
   void evaluate(int e, const Points& X, bool hessian, Local& L,
                 const typename S::Mat* guess = nullptr, Tangent tangent = Tangent::Warped,
                 bool project = true) const;
-  bool corotational_hessian(Local& L) const;
+  bool corotational_hessian(Local& L, bool project) const;
   void stiffness_product(int e, const Local& L, const Points& V,
                          Eigen::Matrix<double, D, D + 1>& kv) const;
   void blocks(int e, const Local& L, typename S::Blocks& K) const;

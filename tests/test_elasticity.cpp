@@ -501,6 +501,21 @@ TEST_CASE_TEMPLATE("co-rotational exact tangent: the finite-difference -dF/dx st
       }
       CHECK((H - Hfd).cwiseAbs().maxCoeff() <= 1e-6 * H.cwiseAbs().maxCoeff());
     }
+    // The closed-form projection (twist modes only) is the eigen-decomposition's: negative
+    // eigenvalues set to zero; and some element had one.
+    int projected = 0;
+    for (int e = 0; e < mesh->n_elements(); ++e) {
+      Eigen::Matrix<double, D * D, D * D> Ht, Hp;
+      REQUIRE(el.corotational_hessian(e, Xc, Ht));
+      REQUIRE(el.corotational_hessian(e, Xc, Hp, true));
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, D * D, D * D>> eig(Ht);
+      const Eigen::Matrix<double, D * D, D* D> ref = eig.eigenvectors() *
+                                                     eig.eigenvalues().cwiseMax(0.0).asDiagonal() *
+                                                     eig.eigenvectors().transpose();
+      CHECK((Hp - ref).cwiseAbs().maxCoeff() <= 1e-9 * Ht.cwiseAbs().maxCoeff());
+      projected += (Hp - Ht).cwiseAbs().maxCoeff() > 1e-6 * Ht.cwiseAbs().maxCoeff();
+    }
+    CHECK(projected > 0);
     // Inverted (mirrored): no exact Hessian there; the element falls back to R K R^T.
     test::Points<D> Xm = X;
     Xm.row(1) *= -1;
