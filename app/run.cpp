@@ -289,7 +289,7 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
   // Implicit steps that iterate Newton to a tolerance (more than one iteration, or the line
   // search) and stopped at integrator/newton_iterations without reaching it. (One iteration is
   // the linearised step by design: no tolerance to miss.)
-  const bool newton = scene.spec.integrator == Integrator::ImplicitEuler &&
+  const bool newton = implicit_dynamics(scene.spec.integrator) &&
                       (scene.spec.newton_iterations > 1 || scene.spec.newton_line_search);
   SolveTally newtons;   // ... the iterated implicit steps'
   double control_s = 0; // in the scene's controller (letters' poses, joint targets)

@@ -950,6 +950,7 @@ template <int D> LoadedScene<D> build_scene(const json& j, const std::string& fi
   const std::string type = in["type"];
   sc.spec.integrator = type == "symplectic-euler" ? Integrator::SymplecticEuler
                        : type == "static"         ? Integrator::Static
+                       : type == "bdf2"           ? Integrator::BDF2
                                                   : Integrator::ImplicitEuler;
   sc.spec.dt = in["dt"];
   sc.spec.newton_iterations = in["newton_iterations"];

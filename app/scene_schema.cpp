@@ -294,8 +294,9 @@ Schema make_spline(const Schema& transfer, const Schema& activation, const Schem
 Schema make_integrator() {
   return schema(
       "integrator",
-      {choice("type", "implicit-euler", {"symplectic-euler", "implicit-euler", "static"},
-              "time stepping"),
+      {choice("type", "implicit-euler", {"symplectic-euler", "implicit-euler", "bdf2", "static"},
+              "time stepping (bdf2: second-order backward differentiation, the same Newton "
+              "solve as implicit Euler with the weight 2 dt / 3; no bones)"),
        num("dt", 1e-3, "s", 0, 1, "time step", true),
        integer("newton_iterations", 1, 1, 100, "implicit Euler: Newton steps per step"),
        num("newton_tolerance", 1e-8, "", 0, 1, "relative residual that ends Newton early", true),

@@ -62,6 +62,9 @@ Simulation<D>::Simulation(std::shared_ptr<const Mesh<D>> mesh, SimulationSpec<D>
   const int nv = mesh_->n_vertices();
   if (!(spec_.dt > 0)) throw Error("dt must be > 0");
   if (spec_.threads < 1) throw Error("threads must be >= 1");
+  // (BDF2 extrapolates vertex positions; bone vertices follow their joints instead.)
+  if (spec_.integrator == Integrator::BDF2 && !spec_.bones.empty())
+    throw Error("the bdf2 integrator does not support bones yet: use implicit-euler");
   set_threads(spec_.threads);
   x_ = mesh_->rest();
   v_.setZero(D, nv);
@@ -163,9 +166,8 @@ Simulation<D>::Simulation(std::shared_ptr<const Mesh<D>> mesh, SimulationSpec<D>
   }
   // The spline Jacobian W^T H B is unsymmetric when W != B; it enters static solves always and
   // implicit steps when implicit_splines is on.
-  const bool splines_in_matrix =
-      spec_.integrator == Integrator::Static ||
-      (spec_.integrator == Integrator::ImplicitEuler && spec_.implicit_splines);
+  const bool splines_in_matrix = spec_.integrator == Integrator::Static ||
+                                 (implicit_dynamics(spec_.integrator) && spec_.implicit_splines);
   for (const auto& s : splines_)
     use_lu_ = use_lu_ || (splines_in_matrix && !s.binding.same_operator);
   solver_ = LinearSolver(use_lu_ ? LinearSolver::Kind::LU : spec_.solver);
@@ -219,12 +221,14 @@ template <int D> void Simulation<D>::save(Checkpoint& c) const {
 template <int D> void Simulation<D>::restore(const Checkpoint& c) {
   x_ = c.x, v_ = c.v, t_ = c.t, steps_ = c.steps;
   if (skeleton_) skeleton_->set_state(c.q), bone_vel_ = c.bone_vel;
+  have_prev_ = false; // BDF2 restarts with a backward-Euler step
 }
 
 template <int D> void Simulation<D>::set_state(const Points& x, const Points& v) {
   if (x.cols() != x_.cols() || v.cols() != v_.cols()) throw Error("set_state: wrong size");
   x_ = x;
   v_ = v;
+  have_prev_ = false; // BDF2 restarts with a backward-Euler step
   if (skeleton_) {
     skeleton_->place(x_);
     const auto& X = x_;
@@ -386,7 +390,7 @@ template <int D>
 std::pair<const RowOperator<D>&, const RowOperator<D>&>
 Simulation<D>::jacobian_operators(const SplineState& s) const {
   // Static solves keep the exact Jacobian: Newton's quadratic convergence is what they are for.
-  if (spec_.integrator == Integrator::ImplicitEuler &&
+  if (implicit_dynamics(spec_.integrator) &&
       spec_.spline_jacobian == SimulationSpec<D>::SplineJacobian::Local)
     return {s.binding.E, s.binding.E};
   return {s.binding.W, s.binding.B};
@@ -657,7 +661,7 @@ void Simulation<D>::solve(const Eigen::VectorXd& b, Eigen::VectorXd& u, bool mat
     // A matrix that drifts a little from step to step: conjugate gradients preconditioned by the
     // last factor, unless they needed too many iterations last time.
     const bool cg = spec_.refactor == SimulationSpec<D>::Refactor::Adaptive && factor_valid_ &&
-                    !refactor_next_ && !use_lu_ && spec_.integrator == Integrator::ImplicitEuler;
+                    !refactor_next_ && !use_lu_ && implicit_dynamics(spec_.integrator);
     if (cg) {
       if (u.size() != b.size()) u.setZero(b.size());
       warp_.sim = this; // (a Simulation is movable: set where it is used)
@@ -833,9 +837,22 @@ template <int D> void Simulation<D>::step_symplectic() {
   x_ = xt_;
 }
 
-template <int D> void Simulation<D>::step_implicit() {
+template <int D> void Simulation<D>::step_bdf2() {
+  // BDF2 as a backward-Euler solve (see Integrator::BDF2): from the extrapolated state
+  // (x^, v^) = ((4 x0 - x_-1)/3, (4 v0 - v_-1)/3) with the weight 2h/3, x1 = x^ + (2h/3) v1.
+  // Pinned vertices stay where they are (x^ = x0 = x_-1, v^ = 0).
+  const double h = spec_.dt;
+  if (!have_prev_) {
+    step_implicit(h, t_ + h);
+    return;
+  }
+  x_ = (4 * x_ - prev_x_) / 3;
+  v_ = (4 * v_ - prev_v_) / 3;
+  step_implicit(2 * h / 3, t_ + h);
+}
+
+template <int D> void Simulation<D>::step_implicit(double h, double t1) {
   ACTSPLINE_STAGE(kIntegrate);
-  const double h = spec_.dt, t1 = t_ + h;
   const auto& m = spec_.material;
   // Backward Euler, linearised: (M + h C + h^2 K) v1 = M v0 + h (f0 + C v0), with f0 = f(x0, v0)
   // and C, K the damping and stiffness of the matrix (C = a_M M + b_K K + the spline springs'
@@ -1138,6 +1155,7 @@ template <int D> void Simulation<D>::fail(const std::string& what, const Points&
     os << " (try a smaller dt or the implicit integrator)";
     break;
   case Integrator::ImplicitEuler:
+  case Integrator::BDF2:
     os << " (try a smaller dt, or more Newton iterations per step: integrator/newton_iterations)";
     break;
   case Integrator::Static:
@@ -1171,7 +1189,10 @@ template <int D> void Simulation<D>::step() {
       step_symplectic();
       break;
     case Integrator::ImplicitEuler:
-      step_implicit();
+      step_implicit(spec_.dt, t_ + spec_.dt);
+      break;
+    case Integrator::BDF2:
+      step_bdf2();
       break;
     case Integrator::Static:
       step_static();
@@ -1192,6 +1213,10 @@ template <int D> void Simulation<D>::step() {
   }
   t_ += spec_.dt;
   ++steps_;
+  if (spec_.integrator == Integrator::BDF2) {
+    prev_x_ = x_good, prev_v_ = v_good; // (storage reused after the first step)
+    have_prev_ = true;
+  }
   for (auto& s : splines_) s.inactive_steps += !s.active;
   if (spec_.energy_limit >= 0 && spec_.guard_every > 0 && steps_ % spec_.guard_every == 0) {
     ACTSPLINE_STAGE(kGuard);
@@ -1351,7 +1376,7 @@ template <int D> std::vector<std::pair<std::string, std::string>> Simulation<D>:
   if (!damping_) s.emplace_back("rayleigh_damping", "a_M = b_K = 0");
   if (!has_external_) s.emplace_back("external_forces", "no gravity and no loads");
   if (fields_.empty()) s.emplace_back("force_fields", "no ground friction and no contact");
-  if (spec_.integrator == Integrator::ImplicitEuler && elastic_.is_linear() &&
+  if (implicit_dynamics(spec_.integrator) && elastic_.is_linear() &&
       (splines_.empty() || !spec_.implicit_splines)) {
     std::ostringstream os;
     os << "linear material at fixed dt: the matrix was factorised " << timing_.factorizations

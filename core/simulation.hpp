@@ -28,7 +28,17 @@ enum class Integrator {
   SymplecticEuler, ///< explicit: v += h M^-1 f(x, v); x += h v
   ImplicitEuler,   ///< linearised backward Euler, Newton steps on request
   Static,          ///< quasi-static: each step solves the equilibrium at the step's activation
+  /// Second-order backward differentiation (BDF2): x1 = (4 x0 - x_-1)/3 + (2h/3) v1 and
+  /// v1 = (4 v0 - v_-1)/3 + (2h/3) M^-1 f(x1, v1); the first step (and the first after
+  /// set_state) is one backward-Euler step. The same Newton solve as implicit Euler, with h
+  /// replaced by 2h/3 and (x0, v0) by the extrapolations (4 x0 - x_-1)/3, (4 v0 - v_-1)/3.
+  BDF2,
 };
+
+/// Implicit Euler or BDF2: a Newton solve on M (v1 - v) - h' f(x + h' v1, v1) = 0 per step.
+constexpr bool implicit_dynamics(Integrator i) {
+  return i == Integrator::ImplicitEuler || i == Integrator::BDF2;
+}
 
 /// The integrator's name as scenes spell it.
 constexpr const char* name(Integrator i) {
@@ -39,6 +49,8 @@ constexpr const char* name(Integrator i) {
     return "implicit-euler";
   case Integrator::Static:
     return "static";
+  case Integrator::BDF2:
+    return "bdf2";
   }
   return "?";
 }
@@ -303,7 +315,9 @@ private:
   void move(const Eigen::VectorXd& u, double h, Points& x);
   void update_bone_velocities(const Eigen::VectorXd& u);
   void step_symplectic();
-  void step_implicit();
+  /// One backward-Euler solve of weight h from the current (x_, v_) to time t1 (see BDF2).
+  void step_implicit(double h, double t1);
+  void step_bdf2();
   void step_static();
   /// The static potential at x (elastic + spline springs - work of loads and gravity), and in
   /// `scale` the sum of its terms' magnitudes (its round-off is about eps times that).
@@ -391,6 +405,9 @@ private:
   std::vector<std::pair<int, int>> warp_free_; // (vertex, its first unknown) of the free vertices
   Eigen::VectorXd vert_weight_;
   double energy0_ = 0, capacity_max_ = 0, work_scale_ = 0;
+  // BDF2: the state one step back (valid when have_prev_; a restart makes the next step BDF1).
+  Points prev_x_, prev_v_;
+  bool have_prev_ = false;
 };
 
 extern template class Simulation<2>;

@@ -869,3 +869,113 @@ TEST_CASE("static solves with the exact co-rotational tangent converge quadratic
     check_exact_tangent<3>("soft 3D cantilever under gravity, 864 tets", mesh, spec, 20);
   }
 }
+
+namespace {
+
+/// The free bar of the conservation tests, its curved spline at alpha 0.8 and no damping
+/// (eta = 0, no Rayleigh), co-rotational: its axial and bending modes start to ring at t = 0.
+/// Newton to 1e-11 per step, so that the integrator's error is what the tests see.
+template <int D> SimulationSpec<D> ringing_bar(Integrator integrator, double dt) {
+  SimulationSpec<D> spec = free_spec<D>(Transfer::Consistent, integrator);
+  spec.splines[0].eta = 0;
+  spec.dt = dt;
+  spec.newton_iterations = 20;
+  spec.newton_tolerance = 1e-11;
+  spec.refactor = SimulationSpec<D>::Refactor::Always;
+  spec.energy_limit = -1;
+  return spec;
+}
+
+template <int D> test::Points<D> run_to(Integrator integrator, double dt, double T) {
+  Simulation<D> sim(free_bar<D>(), ringing_bar<D>(integrator, dt));
+  const int n = int(std::lround(T / dt));
+  for (int k = 0; k < n; ++k) sim.step();
+  return sim.x();
+}
+
+} // namespace
+
+TEST_CASE_TEMPLATE("BDF2 converges at second order in dt, implicit Euler at first", T, D2, D3) {
+  constexpr int D = T::value;
+  // Positions at T = 0.1 s (half a period of the bar's axial mode, c / 2L = 5 Hz) against a
+  // BDF2 reference at dt = 1/32 ms; the observed order from successive halvings of dt.
+  const double Tend = 0.1;
+  const test::Points<D> ref = run_to<D>(Integrator::BDF2, 1e-3 / 32, Tend);
+  double bdf_err = 0;
+  for (Integrator integrator : {Integrator::BDF2, Integrator::ImplicitEuler}) {
+    std::vector<double> err;
+    for (double dt : {4e-3, 2e-3, 1e-3, 0.5e-3})
+      err.push_back((run_to<D>(integrator, dt, Tend) - ref).cwiseAbs().maxCoeff());
+    std::ostringstream os;
+    for (size_t k = 0; k + 1 < err.size(); ++k) os << " " << std::log2(err[k] / err[k + 1]);
+    MESSAGE(D, "D ", std::string(name(integrator)),
+            ": max position error at dt = 4, 2, 1, 0.5 ms: ", err[0], " ", err[1], " ", err[2], " ",
+            err[3], "; orders", os.str());
+    // (Implicit Euler's observed order is at most one: at these dt its error is not yet in the
+    // asymptotic range, 0.8 in 2D and 0.5 in 3D.)
+    const double order = std::log2(err[2] / err[3]);
+    if (integrator == Integrator::BDF2)
+      CHECK((order >= 1.8 && order <= 2.3));
+    else
+      CHECK(order <= 1.2);
+    if (integrator == Integrator::BDF2)
+      bdf_err = err[3];
+    else
+      CHECK(err[3] >= 5 * bdf_err); // at 0.5 ms BDF2 is 12x more accurate (2D and 3D)
+  }
+}
+
+TEST_CASE_TEMPLATE("an undamped free bar over 10^4 steps: BDF2 loses at most 0.6 of the "
+                   "energy implicit Euler loses and never gains any",
+                   T, D2, D3) {
+  constexpr int D = T::value;
+  // dt = 1 ms, 10 s: 50 periods of the axial mode. Total energy (kinetic + elastic + spline)
+  // relative to the first step's. The spline's sudden pull also rings the mesh's stiff modes,
+  // which both integrators damp (they are L-stable): implicit Euler loses about half of the
+  // energy in the first second, BDF2 3 % (2D) and 2 % (3D). BDF2 keeps losing afterwards, at a
+  // slower rate: the co-rotational body passes energy from its smooth modes to stiff ones.
+  // (Measured with Newton to 1e-11 too: the same numbers to 2 %, so it is not the solve.)
+  double kept[2] = {0, 0}, late[2] = {0, 0}, highest[2] = {0, 0};
+  int i = 0;
+  for (Integrator integrator : {Integrator::BDF2, Integrator::ImplicitEuler}) {
+    SimulationSpec<D> spec = ringing_bar<D>(integrator, 1e-3);
+    spec.newton_iterations = 4;
+    spec.newton_tolerance = 1e-9;
+    spec.refactor = SimulationSpec<D>::Refactor::Adaptive;
+    Simulation<D> sim(free_bar<D>(), spec);
+    sim.step();
+    const double E0 = total_energy(sim);
+    double E1 = 0;
+    for (int k = 1; k < 10000; ++k) {
+      sim.step();
+      highest[i] = std::max(highest[i], total_energy(sim) / E0);
+      if (k == 999) E1 = total_energy(sim);
+    }
+    kept[i] = total_energy(sim) / E0;
+    late[i] = 1 - total_energy(sim) / E1;
+    MESSAGE(D, "D ", std::string(name(integrator)), ": energy kept after 10^4 steps ", kept[i],
+            " (after 1 s ", E1 / E0, "; lost from 1 s to 10 s ", late[i], "), highest ",
+            highest[i]);
+    ++i;
+  }
+  CHECK(highest[0] <= 1 + 1e-6);
+  CHECK(1 - kept[0] <= 0.6 * (1 - kept[1]));
+}
+
+TEST_CASE("BDF2 refuses bones, and restarts with a backward-Euler step after set_state") {
+  const auto mesh = free_bar<2>();
+  SimulationSpec<2> spec = ringing_bar<2>(Integrator::BDF2, 1e-3);
+  spec.bones.push_back({});
+  CHECK_THROWS_WITH(Simulation<2>(mesh, spec),
+                    "the bdf2 integrator does not support bones yet: use implicit-euler");
+  // The first step of BDF2 is implicit Euler's, exactly; so is the first after set_state.
+  Simulation<2> bdf(mesh, ringing_bar<2>(Integrator::BDF2, 1e-3));
+  Simulation<2> ie(mesh, ringing_bar<2>(Integrator::ImplicitEuler, 1e-3));
+  bdf.step(), ie.step();
+  CHECK((bdf.x() - ie.x()).cwiseAbs().maxCoeff() == 0.0);
+  bdf.step();
+  CHECK((bdf.x() - ie.x()).cwiseAbs().maxCoeff() > 0.0); // (a BDF2 step differs from IE's)
+  bdf.set_state(ie.x(), ie.v());
+  bdf.step(), ie.step();
+  CHECK((bdf.x() - ie.x()).cwiseAbs().maxCoeff() == 0.0);
+}
