@@ -42,6 +42,11 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)
 pkg_check_modules(PNG REQUIRED IMPORTED_TARGET libpng) # figures' PNG files (render/canvas.cpp)
 pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot) # charts: PLplot's Cairo driver
+# The studio (app/studio.cpp): cpp-httplib's server (Debian libcpp-httplib-dev: the header and
+# its compiled part; its .pc file carries the defines the library was built with) and libzip
+# for the figures' zip file.
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 
 # Sparse Cholesky of the implicit solves: CHOLMOD (SuiteSparse) with the machine's BLAS.
 find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse REQUIRED)
@@ -84,11 +89,13 @@ add_library(actspline_render STATIC ${ACTSPLINE_RENDER_SOURCES})
 target_link_libraries(actspline_render PUBLIC actspline_core PkgConfig::CAIRO PkgConfig::PNG
                                               PkgConfig::PLPLOT)
 
-# app: JSON scenes and the `actspline` command (the only place nlohmann-json is included).
+# app: JSON scenes and the `actspline` command (the only place nlohmann-json is included), and
+# the studio's web server (the only place HTTP is).
 file(GLOB ACTSPLINE_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/app/*.cpp)
 add_library(actspline_app STATIC ${ACTSPLINE_APP_SOURCES})
 target_link_libraries(actspline_app PUBLIC actspline_src2d actspline_src3d actspline_render
-                                           nlohmann_json::nlohmann_json)
+                                           nlohmann_json::nlohmann_json
+                                    PRIVATE PkgConfig::HTTPLIB PkgConfig::LIBZIP)
 # bench: the benchmark suites behind `actspline bench` (bench/bench.hpp).
 add_subdirectory(bench)
 # cli: the `actspline` command, above app/ and bench/: subcommands, their options, ranges and

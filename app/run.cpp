@@ -293,8 +293,18 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
                       (scene.spec.newton_iterations > 1 || scene.spec.newton_line_search);
   SolveTally newtons;   // ... the iterated implicit steps'
   double control_s = 0; // in the scene's controller (letters' poses, joint targets)
+  auto observe = [&](long done) {
+    if constexpr (D == 2) {
+      if (opt.observe2) opt.observe2(sim, done, steps);
+    } else {
+      if (opt.observe3) opt.observe3(sim, done, steps);
+    }
+  };
+  observe(0);
   try {
     for (long i = 0; i < steps && failure.empty(); ++i) {
+      if (opt.cancel && opt.cancel->load(std::memory_order_relaxed))
+        throw Cancelled("cancelled at step " + std::to_string(i) + " of " + std::to_string(steps));
       if (scene.control) {
         const auto tc = Clock::now();
         scene.control(sim);
@@ -306,6 +316,7 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
       if (newton) newtons.add(sim.last_solve());
       if (every > 0 && (i + 1) % every == 0) record();
       renderer.observe(sim);
+      observe(i + 1);
       if (progress) {
         const auto now = Clock::now();
         if (now - last_print > std::chrono::milliseconds(200)) {

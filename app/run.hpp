@@ -6,7 +6,9 @@
 
 #include "core/snapshot.hpp"
 
+#include <atomic>
 #include <functional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -23,6 +25,18 @@ struct RunOptions {
   bool progress = false;    ///< progress line on stderr
   std::string run_id;       ///< written into report.json and state.json (OutputDir::run_id)
   std::vector<std::string> removed_temporaries; ///< reported (OutputDir::removed)
+  /// Read before every step: once it is true the step loop stops and run() throws Cancelled,
+  /// writing nothing more (the studio's newer job, its Stop button and its wall-time limit).
+  const std::atomic<bool>* cancel = nullptr;
+  /// Called before the first step (step 0) and after every step with the steps done and the
+  /// steps the run makes: the studio's progress and snapshots. Read-only.
+  std::function<void(const Simulation<2>&, long step, long steps)> observe2;
+  std::function<void(const Simulation<3>&, long step, long steps)> observe3;
+};
+
+/// A run stopped through RunOptions::cancel: what() says at which step.
+struct Cancelled : std::runtime_error {
+  using std::runtime_error::runtime_error;
 };
 
 /// Runs the scene and writes DIR/report.json (and DIR/state.json), and the figure outputs the

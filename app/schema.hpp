@@ -18,7 +18,9 @@ using nlohmann::json;
 /// A bad scene: file, JSON pointer of the field, and what is allowed. what() is the one line.
 struct SceneError : std::runtime_error {
   SceneError(const std::string& file, const std::string& pointer, const std::string& message)
-      : std::runtime_error(file + ": " + (pointer.empty() ? "" : pointer + ": ") + message) {}
+      : std::runtime_error(file + ": " + (pointer.empty() ? "" : pointer + ": ") + message),
+        pointer(pointer) {}
+  std::string pointer; ///< the field ("" for the file as a whole; "--time" for an option)
 };
 
 enum class Kind {

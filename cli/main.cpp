@@ -6,6 +6,7 @@
 //   actspline sweep SCENE.json --vary /json/pointer=v1,v2,... [--metric /pointer] --out DIR
 //   actspline bench [--quick] [--only SUITE[,SUITE]] [--list] [--out DIR]
 //   actspline params            every scene parameter with default, unit and range (Markdown)
+//   actspline studio [--port 8080] [--root lessons/]   the lessons in the browser (app/studio.hpp)
 //
 // Exit status: 0 ok, 1 I/O error writing outputs, 2 bad input, 3 numerical failure, 4 --strict
 // with warnings.
@@ -16,6 +17,7 @@
 #include "app/run.hpp"
 #include "app/scene_io.hpp"
 #include "app/scene_schema.hpp"
+#include "app/studio.hpp"
 #include "app/sweep.hpp"
 #include "app/watch.hpp"
 #include "bench/bench.hpp"
@@ -379,6 +381,38 @@ int main_checked(int argc, char** argv) {
   bench->add_option("--source", bopt.source_dir, "the repository root (lesson scenes)")
       ->capture_default_str();
 
+  actspline::app::StudioOptions so;
+  auto* studio = app.add_subcommand(
+      "studio", "serves the lessons as web pages: a control per parameter, runs on every change");
+  studio->add_option("--port", so.port, "the TCP port (0: a free one, printed)")
+      ->check(actspline::cli::whole_number(0, 65535))
+      ->capture_default_str();
+  studio
+      ->add_option("--host", so.host,
+                   "the address to listen on (others can reach it unless loopback)")
+      ->capture_default_str();
+  studio->add_option("--root", so.root, "the lessons folder")->capture_default_str();
+  studio->add_option("--max-steps", so.max_steps, "a run of more steps (duration / dt) is refused")
+      ->check(actspline::cli::whole_number(1, actspline::app::kMaxSteps))
+      ->capture_default_str();
+  studio->add_option("--max-elements", so.max_elements, "a mesh of more elements is refused")
+      ->check(actspline::cli::whole_number(1, 100000000))
+      ->capture_default_str();
+  studio->add_option("--max-wall", so.max_wall_s, "a run is stopped after this long [s]")
+      ->check(CLI::Range(0.1, 86400.0))
+      ->capture_default_str();
+  studio->add_option("--jobs", so.max_jobs, "runs at once over every scene (one per scene)")
+      ->check(actspline::cli::whole_number(1, 256))
+      ->capture_default_str();
+  studio->footer(
+      "Open the URL it prints. The index lists the lessons and their scenes; a scene's page has a\n"
+      "control for every parameter of `actspline params` (range, unit, default) and shows the\n"
+      "--set lines that reproduce its changes. A change runs the scene again (a newer run cancels\n"
+      "the running one); the server draws the four stage figures (SVG) at a chosen time, the\n"
+      "charts and the summary. Bad values get the command line's message next to the control.\n"
+      "Downloads: the modified scene (JSON) and a zip of the figures.\n\n" +
+      std::string(kExitStatus));
+
   auto* params = app.add_subcommand(
       "params", "prints every scene parameter with its default, unit and allowed range");
 
@@ -452,6 +486,18 @@ int main_checked(int argc, char** argv) {
     return 0;
   }
   if (bench->parsed()) return bench_command(bopt, only, list);
+  if (studio->parsed()) {
+    // Run from elsewhere than the repository: its lessons.
+    if (studio->count("--root") == 0 && !std::filesystem::exists(so.root))
+      so.root = std::string(ACTSPLINE_SOURCE_DIR) + "/lessons/";
+    so.log = true;
+    try {
+      actspline::app::studio(so);
+    } catch (const std::runtime_error& e) {
+      throw Usage(cat("studio: ", e.what()));
+    }
+    return 0;
+  }
   if (params->parsed()) {
     std::cout << actspline::app::document(actspline::app::scene_schema());
     return 0;

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <mutex>
 #include <stdexcept>
 #include <vector>
 
@@ -98,6 +99,10 @@ void render_chart(const std::vector<Line>& lines, const ChartOptions& o, const s
 
   const int W = std::max(o.width, 64), H = std::max(o.height, 64);
   const double scale = std::clamp(std::min(W / 900.0, H / 500.0), 0.9, 3.0);
+  // PLplot keeps one current stream in global state: one chart at a time in this process (the
+  // studio's jobs of different scenes finish on threads of their own).
+  static std::mutex plplot;
+  const std::lock_guard<std::mutex> lock(plplot);
   count_surface();
   plsdev(device(o.format));
   plsfnam(path.c_str());

@@ -29,6 +29,9 @@ foreach(src ${ACTSPLINE_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE actspline_app actspline_doctest_main)
+  if(name STREQUAL "test_studio") # its requests go through cpp-httplib's client
+    target_link_libraries(${name} PRIVATE PkgConfig::HTTPLIB)
+  endif()
   target_compile_definitions(${name} PRIVATE ACTSPLINE_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
                                              ACTSPLINE_BINARY="$<TARGET_FILE:actspline>")
   if(DEFINED ${name}_PROPERTIES)
@@ -38,3 +41,16 @@ foreach(src ${ACTSPLINE_TEST_SOURCES})
     doctest_discover_tests(${name} WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
   endif()
 endforeach()
+
+# The studio in a real browser: tests/studio_browser.py starts `actspline studio` and drives
+# headless Chromium over the DevTools protocol (--remote-debugging-pipe, python3's standard
+# library only); it exits 77 (skipped) where /usr/bin/chromium is not installed. Its
+# screenshots stay in build/studio-browser/.
+find_program(PYTHON3 python3)
+if(PYTHON3 AND NOT ACTSPLINE_SANITIZE)
+  add_test(NAME studio_browser
+           COMMAND ${PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/studio_browser.py --binary
+                   $<TARGET_FILE:actspline> --root ${CMAKE_SOURCE_DIR}/lessons/ --out
+                   ${CMAKE_BINARY_DIR}/studio-browser)
+  set_tests_properties(studio_browser PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+endif()
