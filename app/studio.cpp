@@ -28,6 +28,7 @@
 #include <list>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <sstream>
 #include <thread>
 #include <unistd.h>
@@ -168,7 +169,7 @@ struct Job {
   std::string state = "queued"; ///< queued, running, done, failed, cancelled, stopped, error
   std::string error, pointer, stop_reason;
   json report;
-  json replaced; ///< the job this one replaced: its id, how it ended and at which step
+  json replaced;      ///< the job this one replaced: its id, how it ended and at which step
   double seconds = 0; ///< from the request to the end of the run
   Outputs outputs;
   std::vector<Snapshot<2>> frames2;
@@ -273,6 +274,12 @@ std::string url_encode(const std::string& s) {
   return o;
 }
 
+// With a charset, cpp-httplib leaves these uncompressed: it compresses "image/svg+xml" and
+// "application/json" with Brotli at its slowest quality when the browser accepts it, which
+// took 0.5-1.5 s per figure here (a local server gains nothing from it).
+constexpr const char* kSvg = "image/svg+xml; charset=utf-8";
+constexpr const char* kJson = "application/json; charset=utf-8";
+
 volatile std::sig_atomic_t g_stop = 0;
 extern "C" void on_studio_signal(int) {
   g_stop = 1;
@@ -295,6 +302,8 @@ struct Studio::Impl {
   std::condition_variable run_cv;
   int running = 0;
   std::atomic<long> render_serial{0};
+  std::mutex done_m; // with done_cv: a job finished (status requests that wait)
+  std::condition_variable done_cv;
 
   struct SceneEntry {
     std::string key, file, lesson, title, description;
@@ -337,13 +346,29 @@ struct Studio::Impl {
     return out;
   }
 
+  // The lessons as last read: the index page reads them again, and so does a request for a
+  // scene not among them (at most once a second).
+  mutable std::mutex lessons_m;
+  mutable std::vector<LessonEntry> lessons_seen;
+  mutable Clock::time_point lessons_read{};
+
+  std::vector<LessonEntry> known_lessons(bool fresh) const {
+    std::lock_guard<std::mutex> lock(lessons_m);
+    if (fresh && Clock::now() - lessons_read > std::chrono::seconds(1)) {
+      lessons_seen = lessons();
+      lessons_read = Clock::now();
+    }
+    return lessons_seen;
+  }
+
   SceneEntry scene_entry(const httplib::Request& req) const {
     if (!req.has_param("scene"))
       throw RequestError(400, "scene: missing (e.g. ?scene=01-contracting-bar/bar.json)");
     const std::string key = req.get_param_value("scene");
-    for (auto& L : lessons())
-      for (auto& s : L.scenes)
-        if (s.key == key) return s;
+    for (bool fresh : {false, true})
+      for (auto& L : known_lessons(fresh))
+        for (auto& s : L.scenes)
+          if (s.key == key) return s;
     throw RequestError(404, "scene: no scene " +
                                 json(key).dump(-1, ' ', false, json::error_handler_t::replace) +
                                 " under " + opt.root + " (the index lists them)");
@@ -408,8 +433,8 @@ struct Studio::Impl {
       json replaced;
       {
         std::lock_guard<std::mutex> pl(p.m);
-        replaced = {{"id", p.id}, {"state", p.state}, {"step", p.step.load()},
-                    {"steps", p.total_steps}};
+        replaced = {
+            {"id", p.id}, {"state", p.state}, {"step", p.step.load()}, {"steps", p.total_steps}};
       }
       std::lock_guard<std::mutex> jl(job.m);
       job.replaced = replaced;
@@ -514,6 +539,8 @@ struct Studio::Impl {
       Slot& slot = slots[job.key];
       if (!slot.shown || slot.shown->id < job.id) slot.shown = job.self.lock();
     }
+    { std::lock_guard<std::mutex> lock(done_m); }
+    done_cv.notify_all();
   }
 
   /// One box and one energy scale for every figure of a job (as a run's frames share them).
@@ -622,27 +649,36 @@ struct Studio::Impl {
 
   /// The SVG of one stage (or all four) of a finished job at one of its frames.
   std::string figure_svg(Job& job, const FigureQuery& q) {
-    std::lock_guard<std::mutex> jl(job.m);
-    const long n = long(job.dim == 2 ? job.frames2.size() : job.frames3.size());
-    if (n == 0) throw RequestError(409, "job: run " + std::to_string(job.id) + " kept no frames");
-    if (q.frame >= n)
-      throw RequestError(400, "frame: must be < " + std::to_string(n) + " (the run's frames)");
-    const long i = q.frame < 0 ? n - 1 : q.frame;
-    const std::string key = q.stage_name + "/" + std::to_string(i) + "/" +
-                            render::fmt("%g", q.azimuth) + "/" + render::fmt("%g", q.elevation) +
-                            "/" + std::to_string(q.width);
-    if (auto it = job.cache.find(key); it != job.cache.end()) return it->second;
+    // A finished job's frames and shared options never change: the lock guards the cache and
+    // the legend bands, and figures render in parallel outside it.
+    long n = 0, i = 0;
+    std::string key;
+    std::optional<double> band;
+    {
+      std::lock_guard<std::mutex> jl(job.m);
+      n = long(job.dim == 2 ? job.frames2.size() : job.frames3.size());
+      if (n == 0) throw RequestError(409, "job: run " + std::to_string(job.id) + " kept no frames");
+      if (q.frame >= n)
+        throw RequestError(400, "frame: must be < " + std::to_string(n) + " (the run's frames)");
+      i = q.frame < 0 ? n - 1 : q.frame;
+      key = q.stage_name + "/" + std::to_string(i) + "/" + render::fmt("%g", q.azimuth) + "/" +
+            render::fmt("%g", q.elevation) + "/" + std::to_string(q.width);
+      if (auto it = job.cache.find(key); it != job.cache.end()) return it->second;
+      if (auto it = job.band.find(q.stage_name); it != job.band.end()) band = it->second;
+    }
     const std::string tmp = job.dir + "/figure-" + std::to_string(++render_serial) + ".svg";
     const int width = q.width > 0 ? q.width : q.stage == render::Stage::All ? 1100 : 560;
     if (job.dim == 2) {
       render::FigureOptions o = job.shared2;
       o.format = render::Format::Svg, o.width = width, o.height = 0;
-      if (!job.band.count(q.stage_name)) {
-        double band = 0;
-        for (const auto& f : job.frames2) band = std::max(band, render::legend_band(f, q.stage, o));
-        job.band[q.stage_name] = band;
+      if (!band) { // one legend band for every frame: the plot stays put as the time changes
+        band = 0.0;
+        for (const auto& f : job.frames2)
+          band = std::max(*band, render::legend_band(f, q.stage, o));
+        std::lock_guard<std::mutex> jl(job.m);
+        job.band[q.stage_name] = *band;
       }
-      o.min_band = job.band[q.stage_name];
+      o.min_band = *band;
       o.height = render::figure_size(job.frames2.front(), q.stage, o).second;
       render::render_figure(job.frames2[i], q.stage, o, tmp);
     } else {
@@ -658,8 +694,8 @@ struct Studio::Impl {
     std::string svg = slurp(tmp);
     std::error_code ec;
     fs::remove(tmp, ec);
-    job.cache[key] = svg;
-    job.cache_order.push_back(key);
+    std::lock_guard<std::mutex> jl(job.m);
+    if (job.cache.emplace(key, svg).second) job.cache_order.push_back(key);
     while (job.cache_order.size() > 400)
       job.cache.erase(job.cache_order.front()), job.cache_order.pop_front();
     return svg;
@@ -725,7 +761,7 @@ struct Studio::Impl {
       << "</head><body>\n<h1>actspline studio</h1>\n"
       << "<p class=\"lead\">Pick a scene: its page has a control for every parameter; a change "
          "runs it again on this machine and redraws the figures.</p>\n";
-    for (const auto& L : lessons()) {
+    for (const auto& L : known_lessons(true)) {
       o << "<section class=\"lesson\" id=\"lesson-" << html(L.info.name.substr(0, 2)) << "\">\n"
         << "<h2>" << html(L.info.title) << "</h2>\n<p>" << html(L.info.idea) << "</p>\n<ul>\n";
       for (const auto& s : L.scenes)
@@ -745,7 +781,7 @@ struct Studio::Impl {
   void json_reply(httplib::Response& res, const json& j, int status = 200) {
     res.status = status;
     res.set_header("Cache-Control", "no-store");
-    res.set_content(j.dump(-1, ' ', false, json::error_handler_t::replace), "application/json");
+    res.set_content(j.dump(-1, ' ', false, json::error_handler_t::replace), kJson);
   }
 
   /// Runs a handler; every exception becomes a JSON error reply (the server never falls over).
@@ -766,6 +802,11 @@ struct Studio::Impl {
   }
 
   void routes() {
+    // A browser keeps several connections open (keep-alive), each holding a worker while it
+    // waits: cpp-httplib's default of 8 workers made figure requests queue behind idle
+    // connections for a second or more.
+    server.new_task_queue = [] { return new httplib::ThreadPool(64); };
+    server.set_keep_alive_timeout(2);
     server.set_payload_max_length(1 << 20);
     server.set_read_timeout(5, 0);
     server.set_write_timeout(5, 0);
@@ -773,7 +814,7 @@ struct Studio::Impl {
     server.set_exception_handler(
         [](const httplib::Request&, httplib::Response& res, std::exception_ptr) {
           res.status = 500;
-          res.set_content("{\"error\":\"internal error\",\"pointer\":\"\"}", "application/json");
+          res.set_content("{\"error\":\"internal error\",\"pointer\":\"\"}", kJson);
         });
     server.Get("/", guarded([this](const httplib::Request&, httplib::Response& res) {
                  res.set_content(index_page(), "text/html; charset=utf-8");
@@ -795,7 +836,7 @@ struct Studio::Impl {
     server.Get(
         "/api/lessons", guarded([this](const httplib::Request&, httplib::Response& res) {
           json out = json::array();
-          for (const auto& L : lessons()) {
+          for (const auto& L : known_lessons(true)) {
             json scenes = json::array();
             for (const auto& s : L.scenes)
               scenes.push_back({{"scene", s.key}, {"file", s.file}, {"dimension", s.dim}});
@@ -875,10 +916,27 @@ struct Studio::Impl {
     server.Get("/api/status", guarded([this](const httplib::Request& req, httplib::Response& res) {
                  const SceneEntry s = scene_entry(req);
                  std::shared_ptr<Job> current, shown;
-                 {
+                 auto look = [&] {
                    std::lock_guard<std::mutex> lock(m);
                    auto it = slots.find(s.key);
                    if (it != slots.end()) current = it->second.current, shown = it->second.shown;
+                 };
+                 look();
+                 // ?wait=MS (at most 1000): answers when the newest job finishes, or after MS, so
+                 // that a page learns of the end at once and sees the progress in between.
+                 double wait_ms = 0;
+                 if (req.has_param("wait") &&
+                     (!parse_double(req.get_param_value("wait"), wait_ms) || wait_ms < 0 ||
+                      wait_ms > 1000))
+                   throw RequestError(400, "wait: must be >= 0 and <= 1000 ms");
+                 if (current && wait_ms > 0) {
+                   std::unique_lock<std::mutex> lock(done_m);
+                   done_cv.wait_for(lock, std::chrono::duration<double, std::milli>(wait_ms), [&] {
+                     std::lock_guard<std::mutex> jl(current->m);
+                     return current->finished();
+                   });
+                   lock.unlock();
+                   look();
                  }
                  json out = {{"scene", s.key}, {"current", nullptr}, {"shown", nullptr}};
                  if (current) out["current"] = job_json(*current);
@@ -889,7 +947,7 @@ struct Studio::Impl {
                  const FigureQuery q = figure_query(req);
                  const auto job = done_job(req);
                  res.set_header("Cache-Control", "max-age=3600");
-                 res.set_content(figure_svg(*job, q), "image/svg+xml");
+                 res.set_content(figure_svg(*job, q), kSvg);
                }));
     server.Get("/api/chart", guarded([this](const httplib::Request& req, httplib::Response& res) {
                  const auto job = done_job(req);
@@ -906,7 +964,7 @@ struct Studio::Impl {
                    }
                  }
                  res.set_header("Cache-Control", "max-age=3600");
-                 res.set_content(slurp(path), "image/svg+xml");
+                 res.set_content(slurp(path), kSvg);
                }));
     server.Get("/api/export/scene",
                guarded([this](const httplib::Request& req, httplib::Response& res) {
@@ -914,7 +972,7 @@ struct Studio::Impl {
                  res.set_header("Content-Disposition", "attachment; filename=\"" +
                                                            fs::path(job->file).stem().string() +
                                                            ".json\"");
-                 res.set_content(modified_scene(*job), "application/json");
+                 res.set_content(modified_scene(*job), kJson);
                }));
     server.Get("/api/export/figures.zip",
                guarded([this](const httplib::Request& req, httplib::Response& res) {
@@ -961,6 +1019,7 @@ Studio::Studio(StudioOptions opt) : impl_(std::make_unique<Impl>()) {
     throw std::runtime_error("--root " + impl_->opt.root +
                              ": no lessons there (folders NN-name/ with README.md and "
                              "checks.json)");
+  impl_->known_lessons(true);
   impl_->routes();
 }
 

@@ -40,10 +40,10 @@ const char* const kStudioScenePage = R"studio(<!doctype html>
     <span id="el-value"></span> deg
   </div>
   <div id="figures">
-    <figure><img id="fig-a" alt="stage a"><figcaption>(a) binding</figcaption></figure>
-    <figure><img id="fig-b" alt="stage b"><figcaption>(b) spline forces</figcaption></figure>
-    <figure><img id="fig-c" alt="stage c"><figcaption>(c) transfer</figcaption></figure>
-    <figure><img id="fig-d" alt="stage d"><figcaption>(d) update</figcaption></figure>
+    <figure><img id="fig-a" alt="stage a"></figure>
+    <figure><img id="fig-b" alt="stage b"></figure>
+    <figure><img id="fig-c" alt="stage c"></figure>
+    <figure><img id="fig-d" alt="stage d"></figure>
   </div>
   <p id="timing"></p>
   <h3>Console summary</h3>
@@ -297,7 +297,7 @@ function poll() {
   if (S.poller) return;
   const tick = async () => {
     let st;
-    try { st = await (await fetch('/api/status?scene=' + enc(S.scene))).json(); } catch (e) { S.poller = setTimeout(tick, 500); return; }
+    try { st = await (await fetch('/api/status?wait=150&scene=' + enc(S.scene))).json(); } catch (e) { S.poller = setTimeout(tick, 500); return; }
     const cur = st.current;
     if (!cur) { S.poller = null; return; }
     $('progress').value = cur.steps > 0 ? cur.step / cur.steps : 0;
@@ -314,7 +314,7 @@ function poll() {
     }
     if (st.shown && st.shown.id !== S.shownJob) show(st.shown);
     const busy = cur.state === 'queued' || cur.state === 'running' || cur.id < S.currentJob;
-    S.poller = busy ? setTimeout(tick, 100) : null;
+    S.poller = busy ? setTimeout(tick, 0) : null; // (the server waits up to 150 ms)
   };
   S.poller = setTimeout(tick, 30);
 }
@@ -365,6 +365,7 @@ function updateFigures() {
       if (release !== null && S.release === release && job >= S.releaseJob) {
         const ms = performance.now() - release;
         S.timings.push(ms);
+        S.lastRelease = release;
         S.release = null;
         $('timing').textContent = 'slider release to redrawn figures: ' + (ms / 1000).toFixed(2) + ' s';
       }
@@ -449,7 +450,7 @@ details.group summary{font-weight:bold;cursor:pointer}
 #figures{display:grid;grid-template-columns:1fr 1fr;gap:.6em}
 figure{margin:0}figure img{width:100%;border:1px solid #ddd;background:#fff}
 figcaption{font-size:85%;color:#444}
-#timebar,#view3d{display:flex;gap:.6em;align-items:center;margin:.4em 0}#timebar input,#view3d input{width:16em}
+#timebar,#view3d{display:flex;gap:.6em;align-items:center;margin:.4em 0}#view3d[hidden]{display:none}#timebar input,#view3d input{width:16em}
 img.chart{max-width:48%;border:1px solid #ddd;margin:.2em}
 #timing{font-size:85%;color:#555}
 )studio";

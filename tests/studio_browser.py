@@ -300,6 +300,11 @@ def measure(b, url, key, n):
         job = b.eval("studio.shownJob")
         drag_slider(b, ALPHA, fractions[i % len(fractions)])
         b.wait_for(shown_done(job) + " && studio.timings.length > %d" % i, "re-run %d" % (i + 1))
+    if os.environ.get("STUDIO_TRACE"):
+        print(json.dumps(b.eval("""performance.getEntriesByType('resource')
+          .filter(e => e.startTime > studio.lastRelease - 50)
+          .map(e => [e.name.replace(/^.*\\/api\\//, '').slice(0, 40), Math.round(e.startTime - studio.lastRelease),
+                     Math.round(e.responseEnd - studio.lastRelease)])"""), indent=0))
     t = b.eval("studio.timings")
     print("%s: %d slider releases to redrawn figures [s]: %s; median %.3f s"
           % (key, len(t), " ".join("%.3f" % (x / 1000) for x in t), statistics.median(t) / 1000))

@@ -210,7 +210,7 @@ TEST_CASE("studio: a smaller alpha contracts the bar more; the figures, charts a
     auto r = c.Get((q + "&stage=" + st + "&frame=3").c_str());
     REQUIRE(r);
     CHECK(r->status == 200);
-    CHECK(r->get_header_value("Content-Type") == "image/svg+xml");
+    CHECK(r->get_header_value("Content-Type") == "image/svg+xml; charset=utf-8");
     CHECK(r->body.find("<svg") != std::string::npos);
     CHECK(r->body != last);
     last = r->body;
@@ -408,7 +408,7 @@ TEST_CASE("studio: request fuzzing: every request gets a well-formed answer, the
     else
       ++server_errors;
     // Every error of the API is one line of JSON with an error and a pointer.
-    if (r->status >= 400 && r->get_header_value("Content-Type") == "application/json") {
+    if (r->status >= 400 && r->get_header_value("Content-Type") == "application/json; charset=utf-8") {
       const json e = json::parse(r->body, nullptr, false);
       CHECK(e.is_object());
       if (e.is_object()) {
