@@ -157,7 +157,8 @@ struct Job {
   json scene; ///< resolved, with the studio's outputs
   int dim = 2;
   long total_steps = 0;
-  std::string dir; ///< the run's output folder
+  double scene_elements = 0; ///< the resource estimate's
+  std::string dir;           ///< the run's output folder
   std::atomic<bool> cancel{false};
   std::atomic<long> step{0};
   std::thread thread;
@@ -394,6 +395,12 @@ struct Studio::Impl {
                         "the studio runs at most " + std::to_string(opt.max_elements) +
                             " elements (this mesh: " + render::fmt("%.0f", est.elements) + "; " +
                             est.advice + ", or actspline studio --max-elements)");
+    const int cores = std::max(1, int(std::thread::hardware_concurrency()));
+    if (j["integrator"]["threads"].get<int>() > cores)
+      throw limit_error(s.file, "/integrator/threads",
+                        "the studio runs at most " + std::to_string(cores) +
+                            " thread(s), this machine's (got " +
+                            std::to_string(j["integrator"]["threads"].get<int>()) + ")");
     // The studio draws its figures from snapshots and its charts as SVG: the scene's own
     // figure outputs are left out.
     json& o = j["outputs"];
@@ -407,7 +414,7 @@ struct Studio::Impl {
 
     auto job = std::make_shared<Job>();
     job->key = s.key, job->file = s.file, job->sets = sets, job->scene = std::move(j);
-    job->dim = dim, job->total_steps = steps;
+    job->dim = dim, job->total_steps = steps, job->scene_elements = est.elements;
     std::lock_guard<std::mutex> lock(m);
     job->id = next_id++;
     job->dir = work + "/job-" + std::to_string(job->id);
@@ -457,7 +464,10 @@ struct Studio::Impl {
       job.state = "running";
     }
     const auto deadline = Clock::now() + std::chrono::duration<double>(opt.max_wall_s);
-    const long every = std::max<long>(1, job.total_steps / std::max(1, opt.frames));
+    // The kept moments: opt.frames, fewer for large meshes (at most 2e6 elements in all).
+    const double elements = std::max(1.0, job.scene_elements);
+    const int frames = std::clamp(int(2e6 / elements), 2, std::max(2, opt.frames));
+    const long every = std::max<long>(1, job.total_steps / frames);
     std::string state = "done", error, pointer;
     json report;
     Outputs outputs;

@@ -361,6 +361,7 @@ function updateFigures() {
     img.onload = img.onerror = () => {
       if (--left > 0 || job !== S.shownJob) return;
       S.figuresJob = job;
+      S.figuresShown = qs;
       document.body.dataset.figuresJob = job;
       if (release !== null && S.release === release && job >= S.releaseJob) {
         const ms = performance.now() - release;
@@ -432,7 +433,8 @@ header{display:flex;align-items:baseline;gap:1em}h1{font-size:1.4em;margin:.6em 
 .lead{color:#444;max-width:70em}.dim{color:#777}
 .lesson{border-top:1px solid #ddd;margin-top:1em}.lesson h2{font-size:1.15em}
 #layout{display:flex;gap:1.2em;align-items:flex-start}
-#pane{flex:0 0 27em;max-height:calc(100vh - 6em);overflow-y:auto;position:sticky;top:.5em}
+#pane{flex:0 0 27em;height:calc(100vh - 1em);position:sticky;top:.5em;display:flex;flex-direction:column}
+#pane>*{flex:0 0 auto}#pane>#controls{flex:1 1 auto;overflow-y:auto;min-height:8em}#command{max-height:9em;overflow-y:auto}
 main{flex:1 1 auto;min-width:0}
 #buttons{display:flex;gap:.5em;align-items:center;margin:.3em 0}
 button{font:inherit;padding:.2em 1em}

@@ -206,14 +206,17 @@ def strains(summary):
     return float(m.group(1)), float(m.group(2)), float(m.group(3))
 
 
-def drag_slider(b, pointer, fraction):
-    """Drags the slider of `pointer` with the mouse from its thumb to `fraction` of its track."""
+def drag_slider(b, pointer, fraction, selector=None):
+    """Drags the slider of `pointer` (or the one `selector` names) with the mouse from its
+    thumb to `fraction` of its track."""
+    sel = selector or '.ctl[data-pointer="%s"] input.slider' % pointer
     r = b.eval("""(() => {
-      const s = document.querySelector('.ctl[data-pointer="%s"] input.slider');
+      const s = document.querySelector('%s');
       s.scrollIntoView({block: 'center'});
       const r = s.getBoundingClientRect();
-      return {x: r.left, y: r.top + r.height / 2, w: r.width, p: +s.value / 1000};
-    })()""" % pointer)
+      return {x: r.left, y: r.top + r.height / 2, w: r.width,
+              p: (+s.value - +s.min) / (+s.max - +s.min)};
+    })()""" % sel)
     inset = 8  # about half the thumb: the track's ends are inset by it
     track = r["w"] - 2 * inset
     x0, x1 = r["x"] + inset + r["p"] * track, r["x"] + inset + fraction * track
@@ -288,6 +291,35 @@ def test(b, url, out):
           "the command line shows --set %s=%s" % (ALPHA, after["alpha"]))
     if after["timings"]:
         print("slider release to redrawn figures: %.3f s" % (after["timings"][-1] / 1000))
+    # A bad value typed into a field: the command line's message next to that field.
+    kappa = "/splines/0/kappa"
+    b.eval("""(() => { const i = document.querySelector('.ctl[data-pointer="%s"] input.value');
+                         i.scrollIntoView({block: 'center'}); i.focus(); i.select(); })()""" % kappa)
+    b.page("Input.insertText", {"text": "-1"})
+    b.eval("document.activeElement.blur()")
+    err_sel = "document.querySelector('.ctl[data-pointer=\"%s\"] .err').textContent" % kappa
+    b.wait_for(err_sel + " !== ''", "the error next to " + kappa)
+    message = b.eval(err_sel)
+    shots.append(b.screenshot(os.path.join(out, "scene-error.png")))
+    expected = "/splines/0/kappa: must be >= 0 N (got -1)"
+    check(message.endswith("01-contracting-bar/bar.json: " + expected) and "\n" not in message,
+          "typing -1 into %s shows, next to it: %s" % (kappa, message))
+    check(b.eval("studio.shownJob") == after["job"], "... and the last good run stays shown")
+
+    # A 3D scene: the azimuth slider turns the view; the server draws it again, without a run.
+    open_scene(b, url, "08-cylinder/cylinder.json")
+    shots.append(b.screenshot(os.path.join(out, "cylinder.png")))
+    c0 = b.eval("({job: studio.shownJob, az: +document.getElementById('az').value})")
+    c0["svg"] = b.eval("fetch(document.getElementById('fig-d').src).then(r => r.text())")
+    drag_slider(b, None, 0.75, "#az")
+    b.wait_for("!studio.figuresShown.includes('&az=%d&') && studio.figuresJob === %d"
+               % (c0["az"], c0["job"]), "the turned 3D view")
+    c1 = b.eval("({job: studio.shownJob, az: +document.getElementById('az').value})")
+    c1["svg"] = b.eval("fetch(document.getElementById('fig-d').src).then(r => r.text())")
+    shots.append(b.screenshot(os.path.join(out, "cylinder-turned.png")))
+    check(c1["az"] != c0["az"] and c1["svg"] != c0["svg"] and c1["job"] == c0["job"],
+          "3D: the azimuth %g -> %g deg redrew stage d (run %d, not run again)"
+          % (c0["az"], c1["az"], c1["job"]))
     print("screenshots: " + ", ".join(shots))
     if not all(ok for ok, _ in checks):
         raise Failure("%d of %d checks failed" % (sum(not ok for ok, _ in checks), len(checks)))

@@ -177,11 +177,18 @@ TEST_CASE("studio: the limits refuse a run before it starts, naming the field") 
   const json mesh = post_run(c, kBar, {"/mesh/nx=400"}, status);
   CHECK(status == 400);
   CHECK(mesh["pointer"] == "/mesh");
+  const int cores = std::max(1, int(std::thread::hardware_concurrency()));
+  const json threads =
+      post_run(c, kBar, {"/integrator/threads=" + std::to_string(cores + 1)}, status);
+  CHECK(status == 400);
+  CHECK(threads["error"] == kBarFile + ": /integrator/threads: the studio runs at most " +
+                                std::to_string(cores) + " thread(s), this machine's (got " +
+                                std::to_string(cores + 1) + ")");
   CHECK(mesh["error"].get<std::string>().find(
             "the studio runs at most 1000 elements (this mesh: 3200; ") != std::string::npos);
 }
 
-TEST_CASE("studio: a smaller alpha contracts the bar more; the figures, charts and exports") {
+TEST_CASE("studio: a smaller alpha contracts the bar more, and the figures, charts and exports") {
   Server s;
   auto c = s.client();
   int status = 0;
@@ -251,7 +258,7 @@ TEST_CASE("studio: a smaller alpha contracts the bar more; the figures, charts a
     CHECK_MESSAGE(zip->body.find(name) != std::string::npos, name);
 }
 
-TEST_CASE("studio: a newer run cancels the running one in its step loop; Stop stops it") {
+TEST_CASE("studio: a newer run cancels the running one in its step loop, and Stop stops it") {
   Server s;
   auto c = s.client();
   int status = 0;
@@ -408,7 +415,8 @@ TEST_CASE("studio: request fuzzing: every request gets a well-formed answer, the
     else
       ++server_errors;
     // Every error of the API is one line of JSON with an error and a pointer.
-    if (r->status >= 400 && r->get_header_value("Content-Type") == "application/json; charset=utf-8") {
+    if (r->status >= 400 &&
+        r->get_header_value("Content-Type") == "application/json; charset=utf-8") {
       const json e = json::parse(r->body, nullptr, false);
       CHECK(e.is_object());
       if (e.is_object()) {
