@@ -181,6 +181,7 @@ struct Job {
   std::map<std::string, double> band;       ///< 2D: legend band per stage
   std::map<std::string, std::string> cache; ///< rendered SVGs by request
   std::list<std::string> cache_order;
+  std::size_t cached = 0; ///< bytes in the cache
   long rendered = 0;
 
   ~Job() { // (its thread was joined: by the job that replaced it, or at shutdown)
@@ -705,9 +706,13 @@ struct Studio::Impl {
     std::error_code ec;
     fs::remove(tmp, ec);
     std::lock_guard<std::mutex> jl(job.m);
-    if (job.cache.emplace(key, svg).second) job.cache_order.push_back(key);
-    while (job.cache_order.size() > 400)
+    if (job.cache.emplace(key, svg).second)
+      job.cache_order.push_back(key), job.cached += svg.size();
+    // At most 64 MiB of figures a job (a 3D Figure 2 is about 3 MB), the oldest dropped first.
+    while (job.cached > (64u << 20) && job.cache_order.size() > 1) {
+      job.cached -= job.cache[job.cache_order.front()].size();
       job.cache.erase(job.cache_order.front()), job.cache_order.pop_front();
+    }
     return svg;
   }
 
