@@ -428,7 +428,7 @@ TEST_CASE("studio: request fuzzing: every request gets a well-formed answer, the
   }
   // Raw bytes that are not HTTP at all, then the half-closed socket: a 400 or a closed
   // connection, never a crash.
-  long raw = 0, raw_http = 0, raw_closed = 0;
+  long raw = 0, raw_http = 0, raw_closed = 0, raw_reset = 0;
   const std::vector<std::string> lines = {
       "GET / HTTP/1.1\r\n", "POST /api/run HTTP/1.1\r\n", "GARBAGE\r\n",
       "GET /" + std::string(9000, 'a') + " HTTP/1.1\r\n", "GET / HTTP/9.9\r\nHost: x\r\n\r\n"};
@@ -448,9 +448,12 @@ TEST_CASE("studio: request fuzzing: every request gets a well-formed answer, the
     ::shutdown(fd, SHUT_WR);
     std::string reply;
     char buf[4096];
-    for (ssize_t k; (k = ::read(fd, buf, sizeof buf)) > 0;) reply.append(buf, size_t(k));
+    ssize_t k = 0;
+    while ((k = ::read(fd, buf, sizeof buf)) > 0) reply.append(buf, size_t(k));
+    const bool reset = k < 0; // the server closed with our bytes unread: TCP reset
     ::close(fd);
     ++raw;
+    raw_reset += reset ? 1 : 0;
     if (reply.empty()) {
       ++raw_closed;
       continue;
@@ -468,7 +471,8 @@ TEST_CASE("studio: request fuzzing: every request gets a well-formed answer, the
   MESSAGE("request fuzz: " << answered << " of " << n << " answered (" << ok << " 2xx, "
                            << client_errors << " 4xx, " << server_errors << " 5xx; " << json_errors
                            << " JSON errors); raw: " << raw << " sent, " << raw_http
-                           << " HTTP answers, " << raw_closed << " closed");
+                           << " HTTP answers, " << raw_closed << " closed without one ("
+                           << raw_reset << " by a reset)");
   CHECK(answered == n);
   CHECK(server_errors == 0);
   // ... and afterwards it still answers, and still runs a scene.
