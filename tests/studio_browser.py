@@ -291,6 +291,19 @@ def test(b, url, out):
           "the command line shows --set %s=%s" % (ALPHA, after["alpha"]))
     if after["timings"]:
         print("slider release to redrawn figures: %.3f s" % (after["timings"][-1] / 1000))
+    # The flipbook: Play steps through the run's kept moments (the server draws each).
+    b.eval("document.getElementById('play').scrollIntoView({block: 'center'})")
+    r = b.eval("(() => { const r = document.getElementById('play').getBoundingClientRect();"
+               " return {x: r.left + r.width / 2, y: r.top + r.height / 2}; })()")
+    b.click(r["x"], r["y"])
+    b.wait_for("studio.frame >= 5 && (studio.figuresShown + '&').includes('&frame=' + studio.frame + '&')",
+               "the flipbook's sixth moment")
+    b.click(r["x"], r["y"])  # pause
+    played = b.eval("({frame: studio.frame, time: document.getElementById('time').textContent,"
+                    " src: document.getElementById('fig-d').getAttribute('src')})")
+    check(played["frame"] >= 5 and ("&frame=%d&" % played["frame"]) in played["src"],
+          "Play stepped the figures to moment %d (%s)" % (played["frame"], played["time"]))
+
     # A bad value typed into a field: the command line's message next to that field.
     kappa = "/splines/0/kappa"
     b.eval("""(() => { const i = document.querySelector('.ctl[data-pointer="%s"] input.value');
