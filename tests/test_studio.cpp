@@ -485,3 +485,27 @@ TEST_CASE("studio: request fuzzing: every request gets a well-formed answer, the
   REQUIRE(status == 200);
   CHECK(wait_for(c, kBar, id)["state"] == "done");
 }
+
+TEST_CASE("studio: --jobs 1: a second scene's run waits while the first one runs") {
+  StudioOptions o;
+  o.max_jobs = 1;
+  Server s(o);
+  auto c = s.client();
+  const std::string spring = "05-one-spring/spring.json";
+  int status = 0;
+  const long a = post_run(c, kBar, {"/duration=50", "/mesh/nx=80"}, status)["job"];
+  for (int i = 0; i < 2000; ++i) { // a safety net: until it runs
+    const json cur = json::parse(c.Get(("/api/status?scene=" + kBar).c_str())->body)["current"];
+    if (cur["state"] == "running") break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  const long b = post_run(c, spring, {}, status)["job"];
+  REQUIRE(status == 200);
+  // 50000 steps take seconds: the spring's run is still waiting for the one slot.
+  const json waiting = json::parse(c.Get(("/api/status?scene=" + spring).c_str())->body)["current"];
+  CHECK(waiting["id"] == b);
+  CHECK(waiting["state"] == "queued");
+  c.Post("/api/stop", json({{"scene", kBar}}).dump(), "application/json");
+  CHECK(wait_for(c, kBar, a)["state"] == "stopped");
+  CHECK(wait_for(c, spring, b)["state"] == "done");
+}
