@@ -822,6 +822,13 @@ struct Studio::Impl {
     // connections for a second or more.
     server.new_task_queue = [] { return new httplib::ThreadPool(64); };
     server.set_keep_alive_timeout(2);
+    // cpp-httplib's default sets SO_REUSEPORT, with which a second studio on the same port
+    // binds too and the kernel shares the connections between the two: SO_REUSEADDR only
+    // (a restart need not wait for TIME_WAIT), so that a port in use is an error.
+    server.set_socket_options([](socket_t sock) {
+      int yes = 1;
+      ::setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+    });
     server.set_payload_max_length(1 << 20);
     server.set_read_timeout(5, 0);
     server.set_write_timeout(5, 0);

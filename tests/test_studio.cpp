@@ -509,3 +509,14 @@ TEST_CASE("studio: --jobs 1: a second scene's run waits while the first one runs
   CHECK(wait_for(c, kBar, a)["state"] == "stopped");
   CHECK(wait_for(c, spring, b)["state"] == "done");
 }
+
+TEST_CASE("studio: a port in use is an error, not a second server on it") {
+  Server s;
+  StudioOptions o;
+  o.root = kRoot, o.port = s.port;
+  Studio second(o);
+  CHECK_THROWS_WITH(second.bind(), ("--host 127.0.0.1 --port " + std::to_string(s.port) +
+                                    ": cannot listen there (in use, or not an address of this "
+                                    "machine; --port 0 takes a free one)")
+                                       .c_str());
+}
