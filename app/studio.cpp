@@ -800,10 +800,11 @@ struct Studio::Impl {
   }
 
   /// Runs a handler; every exception becomes a JSON error reply (the server never falls over).
-  template <class F> httplib::Server::Handler guarded(F f) {
+  using Endpoint = void (Impl::*)(const httplib::Request&, httplib::Response&);
+  httplib::Server::Handler guarded(Endpoint f) {
     return [this, f](const httplib::Request& req, httplib::Response& res) {
       try {
-        f(req, res);
+        (this->*f)(req, res);
       } catch (const RequestError& e) {
         json_reply(res, {{"error", e.what()}, {"pointer", ""}}, e.status);
       } catch (const SceneError& e) {
@@ -814,6 +815,185 @@ struct Studio::Impl {
         json_reply(res, {{"error", "internal error"}, {"pointer", ""}}, 500);
       }
     };
+  }
+
+  // ---- the endpoints ----
+
+  /// GET /: the lessons, their ideas and links to their scenes.
+  void page_index(const httplib::Request&, httplib::Response& res) {
+    res.set_content(index_page(), "text/html; charset=utf-8");
+  }
+
+  /// GET /scene?scene=K: the scene page (its script builds the controls from /api/scene).
+  void page_scene(const httplib::Request& req, httplib::Response& res) {
+    const SceneEntry s = scene_entry(req);
+    std::string page = kStudioScenePage;
+    const std::string mark = "{{SCENE}}";
+    for (auto p = page.find(mark); p != std::string::npos; p = page.find(mark))
+      page.replace(p, mark.size(), html(s.key));
+    res.set_content(page, "text/html; charset=utf-8");
+  }
+
+  /// GET /api/lessons: the lessons and their scenes.
+  void api_lessons(const httplib::Request&, httplib::Response& res) {
+    json out = json::array();
+    for (const auto& L : known_lessons(true)) {
+      json scenes = json::array();
+      for (const auto& s : L.scenes)
+        scenes.push_back({{"scene", s.key}, {"file", s.file}, {"dimension", s.dim}});
+      out.push_back({{"lesson", L.info.name}, {"title", L.info.title}, {"scenes", scenes}});
+    }
+    json_reply(res, out);
+  }
+
+  /// GET /api/scene?scene=K: the controls, duration, dt, the studio's limits, a 3D camera.
+  void api_scene(const httplib::Request& req, httplib::Response& res) {
+    const SceneEntry s = scene_entry(req);
+    int dim = 2;
+    const json j = load_scene(s.file, {}, 0, dim);
+    json out = {{"scene", s.key},
+                {"file", s.file},
+                {"name", fs::path(s.file).stem().string()},
+                {"description", s.description},
+                {"dimension", dim},
+                {"duration", j["duration"]},
+                {"dt", j["integrator"]["dt"]},
+                {"controls", scene_controls(j)},
+                {"limits",
+                 {{"max_steps", opt.max_steps},
+                  {"max_elements", opt.max_elements},
+                  {"max_wall_s", opt.max_wall_s}}}};
+    if (dim == 3)
+      out["camera"] = {{"azimuth", j["outputs"]["camera"]["azimuth"]},
+                       {"elevation", j["outputs"]["camera"]["elevation"]}};
+    json_reply(res, out);
+  }
+
+  /// POST /api/run {"scene": K, "set": ["/pointer=value", ...]}: {"job": N}, or 400 with the
+  /// command line's message and its pointer.
+  void api_run(const httplib::Request& req, httplib::Response& res) {
+    const json body = parse_json_strictly(req.body, "request body", true);
+    if (!body.is_object() || !body.contains("scene") || !body["scene"].is_string())
+      throw RequestError(400, "request body: must be {\"scene\": \"NN-lesson/file.json\", "
+                              "\"set\": [\"/json/pointer=value\", ...]}");
+    std::vector<std::string> sets;
+    if (body.contains("set")) {
+      if (!body["set"].is_array() || body["set"].size() > 500)
+        throw RequestError(400, "request body: /set: must be an array of at most 500 "
+                                "\"/json/pointer=value\" strings");
+      for (const auto& s : body["set"]) {
+        if (!s.is_string())
+          throw RequestError(400, "request body: /set: must be an array of "
+                                  "\"/json/pointer=value\" strings" +
+                                      got(s));
+        sets.push_back(s.get<std::string>());
+      }
+    }
+    httplib::Request lookup;
+    lookup.params.emplace("scene", body["scene"].get<std::string>());
+    const auto job = start(scene_entry(lookup), sets);
+    json_reply(res, {{"job", job->id}});
+  }
+
+  /// POST /api/stop {"scene": K}: stops the scene's running job (in its step loop).
+  void api_stop(const httplib::Request& req, httplib::Response& res) {
+    const json body = parse_json_strictly(req.body, "request body", true);
+    if (!body.is_object() || !body.contains("scene") || !body["scene"].is_string())
+      throw RequestError(400, "request body: must be {\"scene\": \"NN-lesson/file.json\"}");
+    httplib::Request lookup;
+    lookup.params.emplace("scene", body["scene"].get<std::string>());
+    const SceneEntry s = scene_entry(lookup);
+    std::shared_ptr<Job> job;
+    {
+      std::lock_guard<std::mutex> lock(m);
+      job = slots[s.key].current;
+    }
+    bool stopped = false;
+    if (job) {
+      std::lock_guard<std::mutex> jl(job->m);
+      if (!job->finished()) {
+        if (job->stop_reason.empty()) job->stop_reason = "stopped by the Stop button";
+        job->cancel = true, stopped = true;
+      }
+    }
+    run_cv.notify_all();
+    json_reply(res, {{"stopped", stopped}, {"job", job ? job->id : 0}});
+  }
+
+  /// GET /api/status?scene=K[&wait=MS]: the newest job and the newest that finished well.
+  void api_status(const httplib::Request& req, httplib::Response& res) {
+    const SceneEntry s = scene_entry(req);
+    std::shared_ptr<Job> current, shown;
+    auto look = [&] {
+      std::lock_guard<std::mutex> lock(m);
+      auto it = slots.find(s.key);
+      if (it != slots.end()) current = it->second.current, shown = it->second.shown;
+    };
+    look();
+    // ?wait=MS (at most 1000): answers when the newest job finishes, or after MS, so
+    // that a page learns of the end at once and sees the progress in between.
+    double wait_ms = 0;
+    if (req.has_param("wait") &&
+        (!parse_double(req.get_param_value("wait"), wait_ms) || wait_ms < 0 || wait_ms > 1000))
+      throw RequestError(400, "wait: must be >= 0 and <= 1000 ms");
+    if (current && wait_ms > 0) {
+      std::unique_lock<std::mutex> lock(done_m);
+      done_cv.wait_for(lock, std::chrono::duration<double, std::milli>(wait_ms), [&] {
+        std::lock_guard<std::mutex> jl(current->m);
+        return current->finished();
+      });
+      lock.unlock();
+      look();
+    }
+    json out = {{"scene", s.key}, {"current", nullptr}, {"shown", nullptr}};
+    if (current) out["current"] = job_json(*current);
+    if (shown) out["shown"] = job_json(*shown);
+    json_reply(res, out);
+  }
+
+  /// GET /api/figure?scene=K&job=N&stage=a|b|c|d|all[&frame=I&az=&el=&width=]: an SVG.
+  void api_figure(const httplib::Request& req, httplib::Response& res) {
+    const FigureQuery q = figure_query(req);
+    const auto job = done_job(req);
+    res.set_header("Cache-Control", "max-age=3600");
+    res.set_content(figure_svg(*job, q), kSvg);
+  }
+
+  /// GET /api/chart?scene=K&job=N&name=F: one of the run's charts (SVG).
+  void api_chart(const httplib::Request& req, httplib::Response& res) {
+    const auto job = done_job(req);
+    const std::string name = req.has_param("name") ? req.get_param_value("name") : "";
+    std::string path;
+    {
+      std::lock_guard<std::mutex> jl(job->m);
+      for (const auto& c : job->charts)
+        if (c == name) path = job->dir + "/charts/" + c;
+      if (path.empty()) {
+        std::string names;
+        for (const auto& c : job->charts) names += (names.empty() ? "" : ", ") + c;
+        throw RequestError(404, "name: must be one of the run's charts: " + names);
+      }
+    }
+    res.set_header("Cache-Control", "max-age=3600");
+    res.set_content(slurp(path), kSvg);
+  }
+
+  /// GET /api/export/scene?scene=K&job=N: the scene file with the run's overrides.
+  void api_export_scene(const httplib::Request& req, httplib::Response& res) {
+    const auto job = done_job(req);
+    res.set_header("Content-Disposition",
+                   "attachment; filename=\"" + fs::path(job->file).stem().string() + ".json\"");
+    res.set_content(modified_scene(*job), kJson);
+  }
+
+  /// GET /api/export/figures.zip?scene=K&job=N[&frame=I&az=&el=]: figures, charts, report.
+  void api_export_zip(const httplib::Request& req, httplib::Response& res) {
+    const FigureQuery q = figure_query(req);
+    const auto job = done_job(req);
+    res.set_header("Content-Disposition", "attachment; filename=\"" +
+                                              fs::path(job->file).stem().string() +
+                                              "-figures.zip\"");
+    res.set_content(figures_zip(*job, q), "application/zip");
   }
 
   void routes() {
@@ -838,173 +1018,23 @@ struct Studio::Impl {
           res.status = 500;
           res.set_content("{\"error\":\"internal error\",\"pointer\":\"\"}", kJson);
         });
-    server.Get("/", guarded([this](const httplib::Request&, httplib::Response& res) {
-                 res.set_content(index_page(), "text/html; charset=utf-8");
-               }));
-    server.Get("/scene", guarded([this](const httplib::Request& req, httplib::Response& res) {
-                 const SceneEntry s = scene_entry(req);
-                 std::string page = kStudioScenePage;
-                 const std::string mark = "{{SCENE}}";
-                 for (auto p = page.find(mark); p != std::string::npos; p = page.find(mark))
-                   page.replace(p, mark.size(), html(s.key));
-                 res.set_content(page, "text/html; charset=utf-8");
-               }));
+    server.Get("/", guarded(&Impl::page_index));
+    server.Get("/scene", guarded(&Impl::page_scene));
     server.Get("/studio.js", [](const httplib::Request&, httplib::Response& res) {
       res.set_content(kStudioScript, "text/javascript; charset=utf-8");
     });
     server.Get("/studio.css", [](const httplib::Request&, httplib::Response& res) {
       res.set_content(kStudioStyle, "text/css; charset=utf-8");
     });
-    server.Get(
-        "/api/lessons", guarded([this](const httplib::Request&, httplib::Response& res) {
-          json out = json::array();
-          for (const auto& L : known_lessons(true)) {
-            json scenes = json::array();
-            for (const auto& s : L.scenes)
-              scenes.push_back({{"scene", s.key}, {"file", s.file}, {"dimension", s.dim}});
-            out.push_back({{"lesson", L.info.name}, {"title", L.info.title}, {"scenes", scenes}});
-          }
-          json_reply(res, out);
-        }));
-    server.Get("/api/scene", guarded([this](const httplib::Request& req, httplib::Response& res) {
-                 const SceneEntry s = scene_entry(req);
-                 int dim = 2;
-                 const json j = load_scene(s.file, {}, 0, dim);
-                 json out = {{"scene", s.key},
-                             {"file", s.file},
-                             {"name", fs::path(s.file).stem().string()},
-                             {"description", s.description},
-                             {"dimension", dim},
-                             {"duration", j["duration"]},
-                             {"dt", j["integrator"]["dt"]},
-                             {"controls", scene_controls(j)},
-                             {"limits",
-                              {{"max_steps", opt.max_steps},
-                               {"max_elements", opt.max_elements},
-                               {"max_wall_s", opt.max_wall_s}}}};
-                 if (dim == 3)
-                   out["camera"] = {{"azimuth", j["outputs"]["camera"]["azimuth"]},
-                                    {"elevation", j["outputs"]["camera"]["elevation"]}};
-                 json_reply(res, out);
-               }));
-    server.Post("/api/run", guarded([this](const httplib::Request& req, httplib::Response& res) {
-                  const json body = parse_json_strictly(req.body, "request body", true);
-                  if (!body.is_object() || !body.contains("scene") || !body["scene"].is_string())
-                    throw RequestError(400,
-                                       "request body: must be {\"scene\": \"NN-lesson/file.json\", "
-                                       "\"set\": [\"/json/pointer=value\", ...]}");
-                  std::vector<std::string> sets;
-                  if (body.contains("set")) {
-                    if (!body["set"].is_array() || body["set"].size() > 500)
-                      throw RequestError(400, "request body: /set: must be an array of at most 500 "
-                                              "\"/json/pointer=value\" strings");
-                    for (const auto& s : body["set"]) {
-                      if (!s.is_string())
-                        throw RequestError(400, "request body: /set: must be an array of "
-                                                "\"/json/pointer=value\" strings" +
-                                                    got(s));
-                      sets.push_back(s.get<std::string>());
-                    }
-                  }
-                  httplib::Request lookup;
-                  lookup.params.emplace("scene", body["scene"].get<std::string>());
-                  const auto job = start(scene_entry(lookup), sets);
-                  json_reply(res, {{"job", job->id}});
-                }));
-    server.Post("/api/stop", guarded([this](const httplib::Request& req, httplib::Response& res) {
-                  const json body = parse_json_strictly(req.body, "request body", true);
-                  if (!body.is_object() || !body.contains("scene") || !body["scene"].is_string())
-                    throw RequestError(
-                        400, "request body: must be {\"scene\": \"NN-lesson/file.json\"}");
-                  httplib::Request lookup;
-                  lookup.params.emplace("scene", body["scene"].get<std::string>());
-                  const SceneEntry s = scene_entry(lookup);
-                  std::shared_ptr<Job> job;
-                  {
-                    std::lock_guard<std::mutex> lock(m);
-                    job = slots[s.key].current;
-                  }
-                  bool stopped = false;
-                  if (job) {
-                    std::lock_guard<std::mutex> jl(job->m);
-                    if (!job->finished()) {
-                      if (job->stop_reason.empty()) job->stop_reason = "stopped by the Stop button";
-                      job->cancel = true, stopped = true;
-                    }
-                  }
-                  run_cv.notify_all();
-                  json_reply(res, {{"stopped", stopped}, {"job", job ? job->id : 0}});
-                }));
-    server.Get("/api/status", guarded([this](const httplib::Request& req, httplib::Response& res) {
-                 const SceneEntry s = scene_entry(req);
-                 std::shared_ptr<Job> current, shown;
-                 auto look = [&] {
-                   std::lock_guard<std::mutex> lock(m);
-                   auto it = slots.find(s.key);
-                   if (it != slots.end()) current = it->second.current, shown = it->second.shown;
-                 };
-                 look();
-                 // ?wait=MS (at most 1000): answers when the newest job finishes, or after MS, so
-                 // that a page learns of the end at once and sees the progress in between.
-                 double wait_ms = 0;
-                 if (req.has_param("wait") &&
-                     (!parse_double(req.get_param_value("wait"), wait_ms) || wait_ms < 0 ||
-                      wait_ms > 1000))
-                   throw RequestError(400, "wait: must be >= 0 and <= 1000 ms");
-                 if (current && wait_ms > 0) {
-                   std::unique_lock<std::mutex> lock(done_m);
-                   done_cv.wait_for(lock, std::chrono::duration<double, std::milli>(wait_ms), [&] {
-                     std::lock_guard<std::mutex> jl(current->m);
-                     return current->finished();
-                   });
-                   lock.unlock();
-                   look();
-                 }
-                 json out = {{"scene", s.key}, {"current", nullptr}, {"shown", nullptr}};
-                 if (current) out["current"] = job_json(*current);
-                 if (shown) out["shown"] = job_json(*shown);
-                 json_reply(res, out);
-               }));
-    server.Get("/api/figure", guarded([this](const httplib::Request& req, httplib::Response& res) {
-                 const FigureQuery q = figure_query(req);
-                 const auto job = done_job(req);
-                 res.set_header("Cache-Control", "max-age=3600");
-                 res.set_content(figure_svg(*job, q), kSvg);
-               }));
-    server.Get("/api/chart", guarded([this](const httplib::Request& req, httplib::Response& res) {
-                 const auto job = done_job(req);
-                 const std::string name = req.has_param("name") ? req.get_param_value("name") : "";
-                 std::string path;
-                 {
-                   std::lock_guard<std::mutex> jl(job->m);
-                   for (const auto& c : job->charts)
-                     if (c == name) path = job->dir + "/charts/" + c;
-                   if (path.empty()) {
-                     std::string names;
-                     for (const auto& c : job->charts) names += (names.empty() ? "" : ", ") + c;
-                     throw RequestError(404, "name: must be one of the run's charts: " + names);
-                   }
-                 }
-                 res.set_header("Cache-Control", "max-age=3600");
-                 res.set_content(slurp(path), kSvg);
-               }));
-    server.Get("/api/export/scene",
-               guarded([this](const httplib::Request& req, httplib::Response& res) {
-                 const auto job = done_job(req);
-                 res.set_header("Content-Disposition", "attachment; filename=\"" +
-                                                           fs::path(job->file).stem().string() +
-                                                           ".json\"");
-                 res.set_content(modified_scene(*job), kJson);
-               }));
-    server.Get("/api/export/figures.zip",
-               guarded([this](const httplib::Request& req, httplib::Response& res) {
-                 const FigureQuery q = figure_query(req);
-                 const auto job = done_job(req);
-                 res.set_header("Content-Disposition", "attachment; filename=\"" +
-                                                           fs::path(job->file).stem().string() +
-                                                           "-figures.zip\"");
-                 res.set_content(figures_zip(*job, q), "application/zip");
-               }));
+    server.Get("/api/lessons", guarded(&Impl::api_lessons));
+    server.Get("/api/scene", guarded(&Impl::api_scene));
+    server.Post("/api/run", guarded(&Impl::api_run));
+    server.Post("/api/stop", guarded(&Impl::api_stop));
+    server.Get("/api/status", guarded(&Impl::api_status));
+    server.Get("/api/figure", guarded(&Impl::api_figure));
+    server.Get("/api/chart", guarded(&Impl::api_chart));
+    server.Get("/api/export/scene", guarded(&Impl::api_export_scene));
+    server.Get("/api/export/figures.zip", guarded(&Impl::api_export_zip));
   }
 
   void shutdown() {
