@@ -434,8 +434,36 @@ struct Studio::Impl {
     return job;
   }
 
+  /// A job's thread: its turn (one job per scene, at most max_jobs), the run, its results.
   void execute(Job& job) {
-    if (job.previous) { // at most one job per scene: the cancelled one ends first
+    Outcome o;
+    if (take_turn(job)) {
+      o = simulate(job);
+      {
+        std::lock_guard<std::mutex> lock(run_m);
+        --running;
+      }
+      run_cv.notify_all();
+    } else {
+      std::lock_guard<std::mutex> jl(job.m);
+      o.state = "cancelled", o.error = job.stop_reason;
+    }
+    publish(job, std::move(o));
+  }
+
+  /// How a job's run ended, and what it leaves.
+  struct Outcome {
+    std::string state = "done", error, pointer;
+    json report;
+    Outputs outputs;
+    std::vector<Snapshot<2>> frames2;
+    std::vector<Snapshot<3>> frames3;
+  };
+
+  /// Waits until the job the scene's newer one replaced has ended (recording how), then for one
+  /// of the max_jobs places. False when the job was cancelled meanwhile.
+  bool take_turn(Job& job) {
+    if (job.previous) {
       Job& p = *job.previous;
       if (p.thread.joinable()) p.thread.join();
       json replaced;
@@ -448,33 +476,26 @@ struct Studio::Impl {
       job.replaced = replaced;
       job.previous.reset();
     }
-    {
-      std::unique_lock<std::mutex> lock(run_m);
-      while (running >= opt.max_jobs && !job.cancel)
-        run_cv.wait_for(lock, std::chrono::milliseconds(50));
-      if (job.cancel) {
-        std::lock_guard<std::mutex> jl(job.m);
-        job.state = "cancelled", job.error = job.stop_reason;
-        job.seconds = std::chrono::duration<double>(Clock::now() - job.created).count();
-        return;
-      }
-      ++running;
-    }
-    {
-      std::lock_guard<std::mutex> jl(job.m);
-      job.state = "running";
-    }
+    std::unique_lock<std::mutex> lock(run_m);
+    while (running >= opt.max_jobs && !job.cancel)
+      run_cv.wait_for(lock, std::chrono::milliseconds(50));
+    if (job.cancel) return false;
+    ++running;
+    std::lock_guard<std::mutex> jl(job.m);
+    job.state = "running";
+    return true;
+  }
+
+  /// Runs the job's scene as `actspline run` would, keeping evenly spaced snapshots and
+  /// stopping at the wall-time limit (through the cancel flag the step loop reads).
+  Outcome simulate(Job& job) {
     const auto deadline = Clock::now() + std::chrono::duration<double>(opt.max_wall_s);
     // The kept moments: opt.frames, fewer for large meshes (at most 2e6 elements in all).
     const double elements = std::max(1.0, job.scene_elements);
     const int frames = std::clamp(int(2e6 / elements), 2, std::max(2, opt.frames));
     const long every = std::max<long>(1, job.total_steps / frames);
-    std::string state = "done", error, pointer;
-    json report;
-    Outputs outputs;
-    std::vector<Snapshot<2>> f2;
-    std::vector<Snapshot<3>> f3;
-    auto watch = [&](long step, long steps) {
+    Outcome o;
+    auto keep = [&](long step, long steps) {
       job.step = step;
       if (Clock::now() > deadline && !job.cancel) {
         std::lock_guard<std::mutex> jl(job.m);
@@ -492,60 +513,63 @@ struct Studio::Impl {
       ro.console_name = job.file + " (studio run " + std::to_string(job.id) + ")";
       ro.cancel = &job.cancel;
       ro.observe2 = [&](const Simulation<2>& sim, long step, long steps) {
-        if (watch(step, steps)) f2.push_back(snapshot(sim, job.key));
+        if (keep(step, steps)) o.frames2.push_back(snapshot(sim, job.key));
       };
       ro.observe3 = [&](const Simulation<3>& sim, long step, long steps) {
-        if (watch(step, steps)) f3.push_back(snapshot(sim, job.key));
+        if (keep(step, steps)) o.frames3.push_back(snapshot(sim, job.key));
       };
       if (job.dim == 2) {
         const auto scene = build_scene<2>(job.scene, job.file);
-        outputs = scene.outputs;
-        report = run<2>(scene, job.file, ro);
+        o.outputs = scene.outputs;
+        o.report = run<2>(scene, job.file, ro);
       } else {
         const auto scene = build_scene<3>(job.scene, job.file);
-        outputs = scene.outputs;
-        report = run<3>(scene, job.file, ro);
+        o.outputs = scene.outputs;
+        o.report = run<3>(scene, job.file, ro);
       }
     } catch (const Cancelled& e) {
       std::lock_guard<std::mutex> jl(job.m);
-      state = job.stop_reason.rfind("stopped", 0) == 0 ? "stopped" : "cancelled";
-      error = (job.stop_reason.empty() ? std::string("cancelled") : job.stop_reason) + " (" +
-              e.what() + ")";
+      o.state = job.stop_reason.rfind("stopped", 0) == 0 ? "stopped" : "cancelled";
+      o.error = (job.stop_reason.empty() ? std::string("cancelled") : job.stop_reason) + " (" +
+                e.what() + ")";
     } catch (const NumericalError& e) {
-      state = "failed", error = job.file + ": numerical failure: " + e.what();
+      o.state = "failed", o.error = job.file + ": numerical failure: " + e.what();
     } catch (const std::exception& e) {
       const json ej = error_json(e);
-      state = "error", error = ej["error"], pointer = ej["pointer"];
+      o.state = "error", o.error = ej["error"], o.pointer = ej["pointer"];
     }
-    {
-      std::lock_guard<std::mutex> lock(run_m);
-      --running;
-    }
-    run_cv.notify_all();
+    return o;
+  }
+
+  /// Hands the outcome to the job (and a good one to its scene's page), and wakes the status
+  /// requests that wait.
+  void publish(Job& job, Outcome o) {
+    const bool done = o.state == "done";
     std::vector<std::string> charts;
-    if (state == "done")
-      for (const auto& f : report["rendering"].value("written", json::array()))
+    if (done)
+      for (const auto& f : o.report["rendering"].value("written", json::array()))
         if (const std::string name = f; name.rfind("charts/", 0) == 0)
           charts.push_back(name.substr(7));
     render::FigureOptions s2, s3;
-    if (state == "done") share(outputs, f2, f3, s2, s3);
+    if (done) share(o.outputs, o.frames2, o.frames3, s2, s3);
     {
       std::lock_guard<std::mutex> jl(job.m);
-      job.state = state, job.error = error, job.pointer = pointer;
-      job.report = std::move(report);
-      job.outputs = outputs;
-      job.frames2 = std::move(f2), job.frames3 = std::move(f3);
+      job.state = o.state, job.error = o.error, job.pointer = o.pointer;
+      job.report = std::move(o.report);
+      job.outputs = o.outputs;
+      job.frames2 = std::move(o.frames2), job.frames3 = std::move(o.frames3);
       job.charts = charts;
       job.shared2 = s2, job.shared3 = s3;
       job.seconds = std::chrono::duration<double>(Clock::now() - job.created).count();
       if (opt.log)
         std::printf("studio: run %ld of %s: %s%s%s (%.2f s)\n", job.id, job.key.c_str(),
-                    state.c_str(), error.empty() ? "" : ": ", error.c_str(), job.seconds),
+                    job.state.c_str(), job.error.empty() ? "" : ": ", job.error.c_str(),
+                    job.seconds),
             std::fflush(stdout);
     }
     // (Locks in the order m, then a job's m, as start() does.) The slot or the job that
     // replaced this one holds it while this thread runs, so `self` is alive.
-    if (state == "done") {
+    if (done) {
       std::lock_guard<std::mutex> lock(m);
       Slot& slot = slots[job.key];
       if (!slot.shown || slot.shown->id < job.id) slot.shown = job.self.lock();
