@@ -138,12 +138,6 @@ json error_json(const std::exception& e) {
 
 namespace {
 
-/// A studio limit exceeded: reads like a SceneError (file: /pointer: what), with the option.
-SceneError limit_error(const std::string& file, const std::string& pointer,
-                       const std::string& what) {
-  return SceneError(file, pointer, what);
-}
-
 /// A request's own fault (a missing parameter, an unknown scene): 400 or 404 with a message.
 struct RequestError : std::runtime_error {
   RequestError(int status, const std::string& what) : std::runtime_error(what), status(status) {}
@@ -383,25 +377,26 @@ struct Studio::Impl {
   std::shared_ptr<Job> start(const SceneEntry& s, const std::vector<std::string>& sets) {
     int dim = 2;
     json j = load_scene(s.file, sets, 0, dim);
+    // The studio's limits read like a scene's errors: file: /pointer: what, and the option.
     const long steps = step_count(j["duration"].get<double>(), j["integrator"]["dt"].get<double>(),
                                   s.file, "/duration");
     if (steps > opt.max_steps)
-      throw limit_error(s.file, "/duration",
-                        "the studio runs at most " + std::to_string(opt.max_steps) +
-                            " steps (duration / dt = " + std::to_string(steps) +
-                            "; actspline studio --max-steps)");
+      throw SceneError(s.file, "/duration",
+                       "the studio runs at most " + std::to_string(opt.max_steps) +
+                           " steps (duration / dt = " + std::to_string(steps) +
+                           "; actspline studio --max-steps)");
     const ResourceEstimate est = estimate_resources(j, dim, s.file);
     if (est.elements > double(opt.max_elements))
-      throw limit_error(s.file, est.pointer,
-                        "the studio runs at most " + std::to_string(opt.max_elements) +
-                            " elements (this mesh: " + render::fmt("%.0f", est.elements) + "; " +
-                            est.advice + ", or actspline studio --max-elements)");
+      throw SceneError(s.file, est.pointer,
+                       "the studio runs at most " + std::to_string(opt.max_elements) +
+                           " elements (this mesh: " + render::fmt("%.0f", est.elements) + "; " +
+                           est.advice + ", or actspline studio --max-elements)");
     const int cores = std::max(1, int(std::thread::hardware_concurrency()));
     if (j["integrator"]["threads"].get<int>() > cores)
-      throw limit_error(s.file, "/integrator/threads",
-                        "the studio runs at most " + std::to_string(cores) +
-                            " thread(s), this machine's (got " +
-                            std::to_string(j["integrator"]["threads"].get<int>()) + ")");
+      throw SceneError(s.file, "/integrator/threads",
+                       "the studio runs at most " + std::to_string(cores) +
+                           " thread(s), this machine's (got " +
+                           std::to_string(j["integrator"]["threads"].get<int>()) + ")");
     // The studio draws its figures from snapshots and its charts as SVG: the scene's own
     // figure outputs are left out.
     json& o = j["outputs"];
@@ -750,7 +745,6 @@ struct Studio::Impl {
       files.emplace_back(std::string(st == std::string("all") ? "fig2" : st) + ".svg",
                          figure_svg(job, q));
     }
-    std::string scene_text;
     {
       std::lock_guard<std::mutex> jl(job.m);
       for (const auto& c : job.charts)
