@@ -298,20 +298,23 @@ Schema make_integrator() {
               "time stepping (bdf2: second-order backward differentiation, the same Newton "
               "solve as implicit Euler with the weight 2 dt / 3; no bones)"),
        num("dt", 1e-3, "s", 0, 1, "time step", true),
-       integer("newton_iterations", 1, 1, 100, "implicit Euler: Newton steps per step"),
+       integer("newton_iterations", 1, 1, 100, "implicit Euler and BDF2: Newton steps per step"),
        num("newton_tolerance", 1e-8, "", 0, 1, "relative residual that ends Newton early", true),
        integer("static_iterations", 50, 1, 1000, "static: Newton steps at most"),
-       choice("tangent", nullptr, {"warped", "exact"},
-              "co-rotational stiffness in the matrix: warped R K R^T, or the energy's exact "
-              "Hessian with the rotation's derivative (static solves: the true Hessian, or its "
-              "per-element positive semi-definite projection where that is not definite; "
-              "implicit Euler: the projection); default exact for static, warped for implicit"),
+       choice(
+           "tangent", nullptr, {"warped", "exact"},
+           "co-rotational stiffness in the matrix: warped R K R^T, or the energy's exact "
+           "Hessian with the rotation's derivative (static solves: the true Hessian, or its "
+           "per-element positive semi-definite projection where that is not definite; "
+           "implicit steps: the projection, also in Rayleigh's b_K K); default exact for static, "
+           "warped for implicit; neo-hookean static solves: exact tries the true Hessian first"),
        integer("threads", 1, 1, 256,
                "threads of the element loops (factorisation and solves stay on one thread)"),
        boolean("implicit_splines", true,
-               "implicit Euler: spline springs in the system matrix (W^T H B)"),
+               "implicit Euler and BDF2: spline springs in the system matrix (W^T H B)"),
        choice("spline_jacobian", "local", {"exact", "local"},
-              "implicit Euler: spline springs in the matrix as the exact W^T H B, or as E^T H E on "
+              "implicit Euler and BDF2: spline springs in the matrix as the exact W^T H B, or as "
+              "E^T H E on "
               "the containing elements (as sparse as the mesh; approximate Jacobian, exact "
               "forces); static solves always use the exact one"),
        num("energy_limit", 0.0, "J", -inf, inf,
@@ -323,7 +326,8 @@ Schema make_integrator() {
               "sparse factorisation of implicit and static solves: CHOLMOD's supernodal "
               "Cholesky or Eigen's simplicial LDL^T (unsymmetric matrices always use sparse LU)"),
        choice("refactor", "adaptive", {"adaptive", "always"},
-              "implicit Euler, a matrix that changes every step: solve by conjugate gradients "
+              "implicit Euler and BDF2, a matrix that changes every step: solve by conjugate "
+              "gradients "
               "preconditioned by the last factorisation and refactorise when that needs more "
               "than cg_refactor iterations (adaptive), or factorise for every solve (always)"),
        num("cg_tolerance", 1e-4, "", 0, 1, "relative residual at which CG stops", true),

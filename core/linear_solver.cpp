@@ -89,6 +89,14 @@ bool LinearSolver::factorize(const Eigen::SparseMatrix<double>& A) {
     const int ok = cholmod_factorize(&s, m.L, &m.common);
     omp_set_max_active_levels(levels);
     factored_ = ok && m.common.status == CHOLMOD_OK && m.L->minor == m.L->n;
+    if (factored_ && !m.L->is_super && !m.L->is_ll) {
+      // The simplicial factor is L D L^T, and CHOLMOD stops there only at an exact zero pivot:
+      // an indefinite matrix factorises (without pivoting). Positive definite means D > 0; D_jj
+      // is the first entry of column j (Davis, CHOLMOD user guide, cholmod_factor).
+      const int* p = static_cast<const int*>(m.L->p);
+      const double* x = static_cast<const double*>(m.L->x);
+      for (size_t j = 0; j < m.L->n && factored_; ++j) factored_ = x[p[j]] > 0;
+    }
     break;
   }
   case Kind::EigenLDLT:
@@ -96,6 +104,7 @@ bool LinearSolver::factorize(const Eigen::SparseMatrix<double>& A) {
     m.ldlt.factorize(A);
     factored_ = m.ldlt.info() == Eigen::Success;
     if (factored_) m.d = m.ldlt.vectorD();
+    factored_ = factored_ && (m.d.array() > 0).all(); // (LDL^T of an indefinite A succeeds)
     break;
   case Kind::LU:
     if (!m.analysed) m.lu.analyzePattern(A), m.analysed = true;

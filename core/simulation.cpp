@@ -545,12 +545,14 @@ void Simulation<D>::add_field_damping_product(const Points& v, double scale, Poi
   for (int j = 0; j < int(v.cols()); ++j) F.col(j) -= scale * (field_C_[j] * v.col(j));
 }
 
-template <int D> bool Simulation<D>::factorize() {
+template <int D> bool Simulation<D>::factorize(bool may_fail) {
   const auto t0 = Clock::now();
   const bool ok = solver_.factorize(A_->matrix());
   timing_.factor_s += std::chrono::duration<double>(Clock::now() - t0).count();
   ++timing_.factorizations;
   if (!ok) {
+    factor_valid_ = factor_current_ = false;
+    if (may_fail) return false;
     std::ostringstream os;
     os << "step " << steps_ << ": the implicit system matrix could not be factorised";
     throw NumericalError(os.str());
@@ -1032,11 +1034,12 @@ template <int D> void Simulation<D>::step_static() {
   // The exact tangent: the true Hessian first (Newton converges quadratically where the body
   // is stable, though compressed elements have indefinite Hessians of their own); where its
   // factorisation fails (not positive definite) or its step does not descend, the Hessian
-  // projected per element (positive semi-definite: a descent direction, linear convergence).
-  // (Only CHOLMOD's Cholesky tells an indefinite matrix by failing; with the other solvers the
-  // projected Hessian is used throughout.)
+  // projected per element (positive semi-definite: a descent direction, linear convergence),
+  // until a projected step is taken in full (Newton's basin: the true Hessian is tried again).
+  // (Sparse LU factorises indefinite matrices: with it the projected Hessian is used throughout.)
   const bool exact = tangent_ == Tangent::Exact && !elastic_.is_linear() &&
-                     solver_.kind() == LinearSolver::Kind::Cholmod;
+                     solver_.kind() != LinearSolver::Kind::LU;
+  bool try_true = exact;
   // The residual's round-off floor: a force computed from absolute positions x carries an error
   // of about eps K_ii |x_i| per unknown (measured: the residual stagnates at 0.3-0.4 times this
   // on lesson 01's bar and lesson 08's cylinder). Known once the matrix is assembled.
@@ -1057,21 +1060,13 @@ template <int D> void Simulation<D>::step_static() {
       break;
     }
     if (it == spec_.static_iterations) break;
-    for (bool project : {!exact, true}) {
-      project_ = project;
+    bool projected = false;
+    for (bool project : {!try_true, true}) {
+      project_ = projected = project;
       residual(x_, b_, true);
       floor = round_off_floor(0.0, 1.0, false);
-      if (!project) {
-        const auto t0 = Clock::now();
-        const bool ok = solver_.factorize(A_->matrix());
-        timing_.factor_s += std::chrono::duration<double>(Clock::now() - t0).count();
-        ++timing_.factorizations;
-        if (!ok) continue; // not positive definite: project
-        factor_valid_ = factor_current_ = true;
-      } else {
-        factorize();
-        if (exact) ++last_solve_.projected;
-      }
+      if (!factorize(/*may_fail=*/!project)) continue; // not positive definite: project
+      if (project && exact) ++last_solve_.projected;
       factor_plain_ = false;
       du_.setZero(b_.size());
       solver_.solve(b_, du_);
@@ -1102,6 +1097,7 @@ template <int D> void Simulation<D>::step_static() {
       }
     }
     if (by_energy && !energy) pt = potential(xt_, &scale);
+    try_true = exact && (!projected || s == 1.0);
     x_ = xt_;
     b_ = r_;
     rn = rt;

@@ -84,26 +84,30 @@ template <int D> struct SimulationSpec {
   typename Simplex<D>::Vec gravity = Simplex<D>::Vec::Zero(); ///< [m/s^2]
   Integrator integrator = Integrator::ImplicitEuler;
   double dt = 1e-3;               ///< [s]
-  int newton_iterations = 1;      ///< implicit Euler: Newton steps per time step
+  int newton_iterations = 1;      ///< implicit Euler and BDF2: Newton steps per step
   double newton_tolerance = 1e-8; ///< relative residual at which Newton stops early
-  /// Implicit Euler: backtrack every Newton step (the first included) on the residual norm
+  /// Implicit Euler and BDF2: backtrack every Newton step (the first included) on the residual norm
   /// |M (v1 - v) - h f(x + h v1, v1)|, halving it up to 7 times until the norm decreases. Costs
   /// one force evaluation per trial (and one more per step); off: the plain steps.
   bool newton_line_search = false;
   int static_iterations = 50; ///< static: Newton steps at most per solve
   /// The co-rotational stiffness in the matrix of implicit and static solves (core/
   /// elasticity.hpp): unset, exact for static solves (Newton converges quadratically) and
-  /// warped for implicit steps (cheaper per step; one Newton step rarely needs more).
+  /// warped for implicit steps (cheaper per step; one Newton step rarely needs more). With
+  /// `Exact`, static solves try the true Hessian (the Neo-Hookean one too) before its
+  /// projection; in implicit steps Rayleigh's b_K K is then the projected exact K as well.
+  /// Ignored by symplectic Euler.
   std::optional<Tangent> tangent;
-  /// Implicit Euler: include the spline springs in the system matrix through W^T H B (stable for
-  /// stiff splines; the matrix then changes every step). Static solves always include them.
+  /// Implicit Euler and BDF2: include the spline springs in the system matrix through W^T H B
+  /// (stable for stiff splines; the matrix then changes every step). Static solves always include
+  /// them.
   bool implicit_splines = true;
   /// Which operators carry the spline springs into the matrix: `Exact` is W^T H B (the true
   /// Jacobian; it couples every pair of neighbourhood vertices, so wide neighbourhoods make the
   /// factorisation expensive); `Local` is E^T H E with E the containing elements' barycentric
   /// operator: symmetric and as sparse as the mesh, it approximates only the Jacobian (the forces
   /// stay exact), so Newton converges linearly instead of quadratically where W != E.
-  /// Applies to implicit Euler; static solves always use the exact Jacobian.
+  /// Applies to implicit Euler and BDF2; static solves always use the exact Jacobian.
   enum class SplineJacobian { Exact, Local } spline_jacobian = SplineJacobian::Local;
   /// Energy guard: the run stops when total_energy() (kinetic + elastic + spline, plus what the
   /// force fields hold) exceeds this bound [J]. 0: automatic, 1000 x (initial energy + the most
@@ -299,7 +303,8 @@ private:
                           Points& F) const;
   std::pair<const RowOperator<D>&, const RowOperator<D>&>
   jacobian_operators(const SplineState& s) const;
-  bool factorize();
+  /// Factorises A_ (throws NumericalError if it cannot be, unless may_fail: then false).
+  bool factorize(bool may_fail = false);
   /// u = A_r^-1 b, factorising or by CG with the last factor (spec_.refactor); u holds the
   /// initial guess for CG.
   void solve(const Eigen::VectorXd& b, Eigen::VectorXd& u, bool matrix_changed);

@@ -366,6 +366,7 @@ RelaxResult relax_dynamic(const PoseProblem& problem, const Eigen::VectorXd& lef
   PoseController tracker(problem); // for its centreline operator
   SimulationSpec<2> spec = problem.spec;
   spec.integrator = Integrator::ImplicitEuler;
+  spec.tangent.reset(); // (the problem's tangent is its static solves'; implicit: warped)
   spec.dt = o.dt;
   spec.material.rayleigh_mass += o.rayleigh_mass;
   Simulation<2> sim(problem.mesh, spec);

@@ -830,8 +830,8 @@ void check_exact_tangent(const std::string& what, std::shared_ptr<const Mesh<D>>
   for (int cap = 1; cap < n; ++cap)
     r.push_back(static_solve<D>(mesh, spec, Tangent::Exact, cap).status.residual);
   r.push_back(exact.status.residual);
-  // From the last residual above 1e-2 on (the energy line search does not make the residual
-  // monotone before that), each step squares it: r_(k+1) <= 100 r_k^2 while r_k > 1e-6 (below,
+  // After the last residual above 1e-2 (the energy line search does not make the residual
+  // monotone before it), each step squares it: r_(k+1) <= 100 r_k^2 while r_k > 1e-6 (below,
   // the square is under the round-off floor). Linear convergence at a rate of 0.3 fails this
   // once r < 3e-3.
   int first = n - 1;
@@ -895,7 +895,8 @@ template <int D> test::Points<D> run_to(Integrator integrator, double dt, double
 
 } // namespace
 
-TEST_CASE_TEMPLATE("BDF2 converges at second order in dt, implicit Euler at first", T, D2, D3) {
+TEST_CASE_TEMPLATE("BDF2 converges at second order in dt, implicit Euler at most at first", T, D2,
+                   D3) {
   constexpr int D = T::value;
   // Positions at T = 0.1 s (half a period of the bar's axial mode, c / 2L = 5 Hz) against a
   // BDF2 reference at dt = 1/32 ms; the observed order from successive halvings of dt.
@@ -926,7 +927,7 @@ TEST_CASE_TEMPLATE("BDF2 converges at second order in dt, implicit Euler at firs
 }
 
 TEST_CASE_TEMPLATE("an undamped free bar over 10^4 steps: BDF2 loses at most 0.6 of the "
-                   "energy implicit Euler loses and never gains any",
+                   "energy implicit Euler loses and neither exceeds its first step's energy",
                    T, D2, D3) {
   constexpr int D = T::value;
   // dt = 1 ms, 10 s: 50 periods of the axial mode. Total energy (kinetic + elastic + spline)
@@ -959,6 +960,7 @@ TEST_CASE_TEMPLATE("an undamped free bar over 10^4 steps: BDF2 loses at most 0.6
     ++i;
   }
   CHECK(highest[0] <= 1 + 1e-6);
+  CHECK(highest[1] <= 1 + 1e-6);
   CHECK(1 - kept[0] <= 0.6 * (1 - kept[1]));
 }
 
@@ -973,9 +975,44 @@ TEST_CASE("BDF2 refuses bones, and restarts with a backward-Euler step after set
   Simulation<2> ie(mesh, ringing_bar<2>(Integrator::ImplicitEuler, 1e-3));
   bdf.step(), ie.step();
   CHECK((bdf.x() - ie.x()).cwiseAbs().maxCoeff() == 0.0);
-  bdf.step();
-  CHECK((bdf.x() - ie.x()).cwiseAbs().maxCoeff() > 0.0); // (a BDF2 step differs from IE's)
+  bdf.step(), ie.step(); // from the same state: a BDF2 step differs from implicit Euler's
+  CHECK((bdf.x() - ie.x()).cwiseAbs().maxCoeff() > 1e-9);
   bdf.set_state(ie.x(), ie.v());
   bdf.step(), ie.step();
   CHECK((bdf.x() - ie.x()).cwiseAbs().maxCoeff() == 0.0);
+}
+
+TEST_CASE_TEMPLATE("a column loaded beyond its Euler load buckles: the static solve falls back to "
+                   "the projected Hessian where the true one is indefinite",
+                   T, D2, D3) {
+  constexpr int D = T::value;
+  // Fixed at x = 0, free at x = 1, 0.1 m square section (2D: 0.1 m thick), E = 1e5 Pa:
+  // P_cr = pi^2 E I / (4 L^2) = 2.06 N. An axial 10 N (about 5 P_cr) with a 1 % side load: the
+  // straight compressed column is unstable, so the true Hessian is indefinite on the way, and
+  // the buckled equilibrium (the tip far to the side) is what the solve must find.
+  const auto mesh = D == 2 ? test::bar<D>(1, 0.1, 0.1, 40, 4) : test::bar<D>(1, 0.1, 0.1, 20, 2);
+  SimulationSpec<D> spec;
+  spec.material.youngs = 1e5;
+  spec.material.thickness = 0.1;
+  spec.integrator = Integrator::Static;
+  spec.static_iterations = 200;
+  spec.loads = test::Points<D>::Zero(D, mesh->n_vertices());
+  std::vector<int> tip;
+  for (int v = 0; v < mesh->n_vertices(); ++v) {
+    if (mesh->rest()(0, v) == 0.0) spec.pinned.push_back(v);
+    if (mesh->rest()(0, v) == 1.0) tip.push_back(v);
+  }
+  for (int v : tip)
+    spec.loads(0, v) = -10.0 / double(tip.size()), spec.loads(1, v) = 0.1 / double(tip.size());
+  Simulation<D> sim(mesh, spec);
+  sim.step();
+  const auto& st = sim.last_solve();
+  double side = 0;
+  for (int v : tip) side += (sim.x()(1, v) - mesh->rest()(1, v)) / double(tip.size());
+  MESSAGE(D, "D column at 5 P_cr: ", st.iterations, " Newton steps, ", st.projected,
+          " with the projected Hessian; tip moved sideways by ", side, " m");
+  CHECK(st.converged);
+  CHECK(st.projected >= 1);
+  CHECK(st.projected < st.iterations); // the true Hessian again near the buckled equilibrium
+  CHECK(side > 0.3);
 }
