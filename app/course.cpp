@@ -1,5 +1,6 @@
 #include "app/course.hpp"
 
+#include "app/html.hpp"
 #include "app/outputs.hpp"
 #include "app/run.hpp"
 #include "app/scene_io.hpp"
@@ -20,29 +21,6 @@ namespace actspline::app {
 namespace fs = std::filesystem;
 
 namespace {
-
-std::string html(const std::string& s) {
-  std::string o;
-  for (char c : s) {
-    switch (c) {
-    case '&':
-      o += "&amp;";
-      break;
-    case '<':
-      o += "&lt;";
-      break;
-    case '>':
-      o += "&gt;";
-      break;
-    case '"':
-      o += "&quot;";
-      break;
-    default:
-      o += c;
-    }
-  }
-  return o;
-}
 
 std::string slurp(const fs::path& p) {
   std::ifstream in(p);

@@ -1,6 +1,7 @@
 #include "app/studio.hpp"
 
 #include "app/course.hpp"
+#include "app/html.hpp"
 #include "app/output_dir.hpp"
 #include "app/outputs.hpp"
 #include "app/resources.hpp"
@@ -235,27 +236,6 @@ std::string slurp(const std::string& path) {
   std::stringstream ss;
   ss << in.rdbuf();
   return ss.str();
-}
-
-std::string html(const std::string& s) {
-  std::string o;
-  for (char c : s) switch (c) {
-    case '&':
-      o += "&amp;";
-      break;
-    case '<':
-      o += "&lt;";
-      break;
-    case '>':
-      o += "&gt;";
-      break;
-    case '"':
-      o += "&quot;";
-      break;
-    default:
-      o += c;
-    }
-  return o;
 }
 
 std::string url_encode(const std::string& s) {

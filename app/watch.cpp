@@ -1,5 +1,6 @@
 #include "app/watch.hpp"
 
+#include "app/html.hpp"
 #include "app/output_dir.hpp"
 #include "app/run.hpp"
 #include "app/scene_io.hpp"
@@ -24,29 +25,6 @@ namespace {
 volatile std::sig_atomic_t g_stop = 0;
 extern "C" void on_signal(int) {
   g_stop = 1;
-}
-
-std::string html(const std::string& s) {
-  std::string o;
-  for (char c : s) {
-    switch (c) {
-    case '&':
-      o += "&amp;";
-      break;
-    case '<':
-      o += "&lt;";
-      break;
-    case '>':
-      o += "&gt;";
-      break;
-    case '"':
-      o += "&quot;";
-      break;
-    default:
-      o += c;
-    }
-  }
-  return o;
 }
 
 /// The file's modification time (ns) and size; {-1, -1} when it cannot be read.
