@@ -936,6 +936,11 @@ TEST_CASE_TEMPLATE("an undamped free bar over 10^4 steps: BDF2 loses at most 0.6
   // energy in the first second, BDF2 3 % (2D) and 2 % (3D). BDF2 keeps losing afterwards, at a
   // slower rate: the co-rotational body passes energy from its smooth modes to stiff ones.
   // (Measured with Newton to 1e-11 too: the same numbers to 2 %, so it is not the solve.)
+#if defined(__SANITIZE_ADDRESS__)
+  // 2 x 10^4 steps in 3D take over 6 minutes under AddressSanitizer (9 s in Release): the
+  // Release suite checks 3D, the ASan build 2D.
+  if (D == 3) return;
+#endif
   double kept[2] = {0, 0}, late[2] = {0, 0}, highest[2] = {0, 0};
   int i = 0;
   for (Integrator integrator : {Integrator::BDF2, Integrator::ImplicitEuler}) {
