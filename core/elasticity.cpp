@@ -206,14 +206,10 @@ template <int D> bool Elasticity<D>::corotational_hessian(Local& L, bool project
     for (int p = 0; p < pair.size(); ++p) {
       const double ev = 2 * mu_ - 2 * (2 * mu_ - k) / pair[p];
       if (ev >= 0) continue;
-      Mat T;
-      if constexpr (D == 3) {
-        const int a = (p + 1) % 3, b = (p + 2) % 3;
-        T = (U.col(a) * V.col(b).transpose() - U.col(b) * V.col(a).transpose()) / std::sqrt(2.0);
-      } else {
-        T << 0, -1, 1, 0;
-        T = (L.R * T / std::sqrt(2.0)).eval();
-      }
+      // The pair's two singular values: in 3D those other than s_p, in 2D both (V = I, U = R).
+      const int a = D == 3 ? (p + 1) % 3 : 0, b = D == 3 ? (p + 2) % 3 : 1;
+      const Mat T =
+          (U.col(a) * V.col(b).transpose() - U.col(b) * V.col(a).transpose()) / std::sqrt(2.0);
       const Eigen::Map<const Eigen::Matrix<double, D * D, 1>> t(T.data());
       L.H.noalias() -= ev * t * t.transpose();
     }

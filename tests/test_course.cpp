@@ -3,6 +3,7 @@
 // browser (headless Chromium, where it is installed: .ci/setup installs it).
 #include "app/course.hpp"
 #include "app/scene_io.hpp"
+#include "tests/shell.hpp"
 
 #include <doctest/doctest.h>
 
@@ -25,17 +26,6 @@ std::string slurp(const fs::path& p) {
   std::stringstream ss;
   ss << in.rdbuf();
   return ss.str();
-}
-
-/// stdout of a shell command.
-std::string output_of(const std::string& cmd) {
-  std::string out;
-  if (FILE* p = ::popen(cmd.c_str(), "r")) {
-    char buf[4096];
-    for (size_t n; (n = std::fread(buf, 1, sizeof buf, p)) > 0;) out.append(buf, n);
-    ::pclose(p);
-  }
-  return out;
 }
 
 } // namespace
@@ -85,10 +75,10 @@ TEST_CASE("actspline course: the README's commands run, and the index links what
             "(apt-get install chromium; .ci/setup installs it)");
     return;
   }
-  const std::string dom = output_of(std::string(chromium) +
-                                    " --headless --no-sandbox --disable-gpu "
-                                    "--virtual-time-budget=10000 --dump-dom file://" +
-                                    (out / "index.html").string() + " 2>/dev/null");
+  const std::string dom = test::output_of(std::string(chromium) +
+                                          " --headless --no-sandbox --disable-gpu "
+                                          "--virtual-time-budget=10000 --dump-dom file://" +
+                                          (out / "index.html").string() + " 2>/dev/null");
   CHECK(dom.find("id=\"image-check\">images: " + std::to_string(images) + " of " +
                  std::to_string(images) + " loaded<") != std::string::npos);
   fs::remove_all(out);

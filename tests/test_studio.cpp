@@ -4,6 +4,7 @@
 // keeps answering afterwards. Each test starts the server in-process on a free port.
 #include "app/scene_io.hpp"
 #include "app/studio.hpp"
+#include "tests/shell.hpp"
 
 #include <doctest/doctest.h>
 #include <httplib.h>
@@ -81,16 +82,6 @@ json wait_for(httplib::Client& c, const std::string& scene, long id) {
   return {};
 }
 
-std::string output_of(const std::string& cmd) {
-  std::string out;
-  if (FILE* p = ::popen(cmd.c_str(), "r")) {
-    char buf[4096];
-    for (size_t n; (n = std::fread(buf, 1, sizeof buf, p)) > 0;) out.append(buf, n);
-    ::pclose(p);
-  }
-  return out;
-}
-
 double strain(const json& job) {
   return job["splines"][0]["strain"].get<double>();
 }
@@ -143,8 +134,9 @@ TEST_CASE("studio: bad input gets the command line's one-line message and its po
   CHECK(e["pointer"] == "/splines/0/kappa");
   // The same words as `actspline run FILE --set ...` prints after "actspline: ".
   const fs::path out = fs::temp_directory_path() / ("studio_cli_" + std::to_string(::getpid()));
-  const std::string cli = output_of(std::string(ACTSPLINE_BINARY) + " run " + kBarFile +
-                                    " --set /splines/0/kappa=-1 --out " + out.string() + " 2>&1");
+  const std::string cli =
+      test::output_of(std::string(ACTSPLINE_BINARY) + " run " + kBarFile +
+                      " --set /splines/0/kappa=-1 --out " + out.string() + " 2>&1");
   CHECK(cli == "actspline: " + e["error"].get<std::string>() + "\n");
   CHECK(e["error"] == kBarFile + ": /splines/0/kappa: must be >= 0 N (got -1)");
   fs::remove_all(out);
