@@ -74,8 +74,13 @@ struct Snake {
   int left = 0, right = 0;
   RowOperator<2> tracker; // centreline points p = tracker x
   std::vector<std::array<int, 2>> boundary;
+  // The upright calibration: each solo run's heading and the tilt its letter came out with.
+  bool calibrate = false;
+  std::vector<double> solo_headings, solo_tilts; // [rad]
   // Run state.
-  int phase = 0; // 0 crawling, 1 curling
+  int phase = 0;         // 0 crawling, 1 curling
+  bool arrived = false;  // within `arrive` of its place (it then crawls on to t_curl_at)
+  double t_curl_at = -1; // when the curl starts: the next moment of the wave's curl phase
   double t_curl = -1, crawl_path = 0;
   Vec2 com_start = Vec2::Zero(), com_last = Vec2::Zero(), com_at_curl = Vec2::Zero();
   double min_distance = std::numeric_limits<double>::infinity();
@@ -103,6 +108,7 @@ struct State {
   std::map<std::string, Pose> poses;
   src2d::CrawlWave wave;
   double steer_gain = 0, max_steer = 0, arrive = 0, blend = 0, max_crawl = 0, alpha_floor = 0;
+  double curl_phase = 0;     // [periods] in [0, 1)
   double pose_tolerance = 0; // [body widths]
   double lookahead = 0.2;
   double width = 0;
@@ -162,7 +168,7 @@ void update_distances(const Simulation<2>& sim, State& st) {
 void control(Simulation<2>& sim, State& st) {
   if (sim.steps() == 0 && st.last_step != -1) { // a new run of the same scene
     for (auto& s : st.snakes)
-      s.phase = 0, s.t_curl = -1, s.crawl_path = 0,
+      s.phase = 0, s.arrived = false, s.t_curl_at = -1, s.t_curl = -1, s.crawl_path = 0,
       s.min_distance = std::numeric_limits<double>::infinity();
   }
   if (sim.steps() == 0)
@@ -179,11 +185,11 @@ void control(Simulation<2>& sim, State& st) {
     Eigen::VectorXd aR = src2d::crawl_alpha(st.wave, src2d::Side::Right, t, R.s_mid);
     if (s.phase == 0) {
       // Steering: follow the line through the place along s.line (a carrot `lookahead` ahead of
-      // the centre's projection, never beyond the place), contracting the side towards which
-      // the carrot lies in proportion to the heading error (a turn to the left shortens the
-      // left side).
+      // the centre's projection on it, beyond the place too while the snake waits for its curl
+      // phase), contracting the side towards which the carrot lies in proportion to the heading
+      // error (a turn to the left shortens the left side).
       const double behind = (s.place - c).dot(s.line);
-      const Vec2 carrot = s.place - std::max(0.0, behind - st.lookahead) * s.line;
+      const Vec2 carrot = s.place - (behind - st.lookahead) * s.line;
       const Vec2 to = carrot - c;
       const double err = wrap(std::atan2(to[1], to[0]) - heading(sim, s));
       const double b = std::clamp(st.steer_gain * err, -st.max_steer, st.max_steer);
@@ -191,7 +197,16 @@ void control(Simulation<2>& sim, State& st) {
         aL.array() -= b;
       else
         aR.array() += b;
-      if (behind < st.arrive || t >= st.max_crawl) {
+      // Arrived: the curl starts at the next moment the wave is at the curl phase, so that every
+      // curl (and each solo run of the calibration) starts from the same shape of the wave.
+      if (s.t_curl_at < 0 && (behind < st.arrive || t >= st.max_crawl)) {
+        s.arrived = behind < st.arrive;
+        const double f = st.wave.frequency;
+        s.t_curl_at = (!s.arrived || f <= 0)
+                          ? t
+                          : (std::ceil(f * t - st.curl_phase - 1e-9) + st.curl_phase) / f;
+      }
+      if (s.t_curl_at >= 0 && t >= s.t_curl_at - 1e-9) {
         s.phase = 1, s.t_curl = t, s.com_at_curl = c;
       }
     }
@@ -205,6 +220,22 @@ void control(Simulation<2>& sim, State& st) {
     sim.set_alpha(s.right, aR.cwiseMax(st.alpha_floor).cwiseMin(1.0));
   }
   if (sim.steps() % st.distance_every == 0) update_distances(sim, st);
+}
+
+constexpr double kDeg = 180 / std::numbers::pi;
+// A calibration that did not bring the solo letter within this of upright is reported.
+constexpr double kUprightTolerance = 0.2 / kDeg; // [rad]
+
+json calibration_json(const Snake& s) {
+  json h = json::array(), t = json::array();
+  for (double v : s.solo_headings) h.push_back(v * kDeg);
+  for (double v : s.solo_tilts) t.push_back(v * kDeg);
+  return {{"calibrated", s.calibrate},
+          {"heading_deg", s.heading0 * kDeg},
+          {"solo_headings_deg", h},
+          {"solo_tilts_deg", t},
+          {"converged", !s.calibrate || (!s.solo_tilts.empty() &&
+                                         std::abs(s.solo_tilts.back()) < kUprightTolerance)}};
 }
 
 json pose_json(const Pose& p) {
@@ -242,7 +273,15 @@ std::string report(const Simulation<2>& sim, State& st) {
         << " body widths RMS, above its tolerance /letters/pose_tolerance = " << st.pose_tolerance;
       warnings.push_back(w.str());
     }
-    if (s.phase == 1 && s.t_curl >= st.max_crawl) {
+    if (s.calibrate && std::abs(s.solo_tilts.back()) >= kUprightTolerance) {
+      std::ostringstream w;
+      w << std::setprecision(3) << "letters: the upright calibration of snake " << s.letter
+        << " stopped after " << s.solo_tilts.size() << " solo runs with its letter "
+        << s.solo_tilts.back() * kDeg << " degrees from upright (tolerance "
+        << kUprightTolerance * kDeg << ")";
+      warnings.push_back(w.str());
+    }
+    if (s.phase == 1 && !s.arrived) {
       std::ostringstream w;
       w << std::setprecision(3) << "letters: snake " << s.letter
         << " did not reach its place within /letters/max_crawl = " << st.max_crawl << " s ("
@@ -259,7 +298,10 @@ std::string report(const Simulation<2>& sim, State& st) {
     // the simulated centreline's length and rigidly aligned onto it.
     const Eigen::Matrix2Xd c = centreline(sim, s);
     const double len = src2d::polyline_length(c);
-    const auto a = src2d::align_arclength(src2d::scale_to_length(pose.target, len), c);
+    const Eigen::Matrix2Xd scaled = src2d::scale_to_length(pose.target, len);
+    const auto a = src2d::align_arclength(scaled, c);
+    // ... and upright: translated only, so that a turned letter counts.
+    const auto up = src2d::align_arclength(scaled, c, 200, false);
     // ... and against the controller's own equilibrium (how far friction and time left it).
     const auto b = src2d::align_arclength(pose.result.centreline, c);
     const double crawl_time = (s.phase == 1 ? s.t_curl : sim.time());
@@ -272,16 +314,19 @@ std::string report(const Simulation<2>& sim, State& st) {
               {"final_pose",
                {{"rms_widths", a.rms / st.width},
                 {"max_widths", a.max / st.width},
+                {"upright_rms_widths", up.rms / st.width},
+                {"upright_max_widths", up.max / st.width},
                 {"rms_vs_equilibrium_widths", b.rms / st.width},
                 {"tilt_deg", tilt(pose.target, c) * 180 / std::numbers::pi},
                 {"centreline_length", len}}},
               {"crawl",
-               {{"arrived", s.phase == 1 && s.t_curl < st.max_crawl},
+               {{"arrived", s.arrived},
                 {"curl_time", s.t_curl},
                 {"crawl_time", crawl_time},
                 {"path_length", s.crawl_path},
                 {"mean_speed", crawl_time > 0 ? (end - s.com_start).dot(along) / crawl_time : 0.0},
                 {"distance_to_place_at_curl", (s.place - end).norm()}}},
+              {"upright_calibration", calibration_json(s)},
               {"min_distance_to_other_snakes", s.min_distance}};
     out.push_back(j);
   }
@@ -295,9 +340,98 @@ std::string report(const Simulation<2>& sim, State& st) {
   return r.dump();
 }
 
+// Points the snake at heading h [rad], its start `approach` metres before its place on the line.
+void aim(Snake& s, double h, double approach) {
+  s.heading0 = h;
+  s.line = Vec2(std::cos(h), std::sin(h));
+  s.start = s.place - approach * s.line;
+}
+
+struct Bodies {
+  std::shared_ptr<const Mesh<2>> mesh;
+  std::vector<SplineSpec<2>> splines;
+  Eigen::Matrix2Xd axis; // rest body axis of each vertex (tail to head)
+};
+
+// Every snake's copy of the pose problem's body, moved to its start at its heading, in one mesh;
+// fills each snake's vertex range, spline indices, outline and centreline tracker.
+Bodies place_bodies(const src2d::PoseProblem& problem, double length, std::vector<Snake>& snakes,
+                    const std::string& file, const std::string& ptr) {
+  const Mesh<2>& m0 = *problem.mesh;
+  const int nv = m0.n_vertices(), ne = m0.n_elements(), ns = int(snakes.size());
+  Bodies b;
+  Eigen::Matrix2Xd X(2, nv * ns);
+  b.axis.resize(2, nv * ns);
+  Simplex<2>::Elements T(3, ne * ns);
+  const Vec2 mid(0.5 * length, 0.0); // body centre in the body's own frame
+  std::vector<Eigen::Matrix2Xd> centrelines;
+  for (int k = 0; k < ns; ++k) {
+    Snake& s = snakes[k];
+    const Eigen::Matrix2d R = Eigen::Rotation2Dd(s.heading0).toRotationMatrix();
+    auto place = [&](const Eigen::Matrix2Xd& P) {
+      return Eigen::Matrix2Xd((R * (P.colwise() - mid)).colwise() + s.start);
+    };
+    X.middleCols(k * nv, nv) = place(m0.rest());
+    b.axis.middleCols(k * nv, nv) = (R * Vec2::UnitX()).replicate(1, nv);
+    T.middleCols(k * ne, ne) = m0.elements().array() + k * nv;
+    s.v0 = k * nv, s.v1 = (k + 1) * nv;
+    s.boundary.clear();
+    for (const auto& e : m0.boundary_facets()) s.boundary.push_back({e[0] + k * nv, e[1] + k * nv});
+    for (int side = 0; side < 2; ++side) {
+      SplineSpec<2> sp = problem.spec.splines[side == 0 ? problem.left : problem.right];
+      sp.name = s.letter + (side == 0 ? " left" : " right");
+      sp.points = place(sp.points);
+      sp.activation.kind = Activation::Kind::External;
+      (side == 0 ? s.left : s.right) = int(b.splines.size());
+      b.splines.push_back(std::move(sp));
+    }
+    centrelines.push_back(place(problem.centreline));
+  }
+  try {
+    b.mesh = std::make_shared<const Mesh<2>>(X, T);
+  } catch (const Error& e) {
+    throw SceneError(file, ptr, e.what());
+  }
+  const SpatialGrid<2> grid(*b.mesh);
+  BindOptions bary;
+  bary.scheme = Transfer::Barycentric;
+  bary.snap_outside = true;
+  for (int k = 0; k < ns; ++k)
+    snakes[k].tracker =
+        bind<2>(*b.mesh, grid, centrelines[k], bary, snakes[k].letter + " centreline").B;
+  return b;
+}
+
+// The upright calibration's solo run: snake s alone (no rigid world, no other snakes) through
+// the scene's whole run with its controller, the scene's integrator and ground friction; returns
+// the tilt its letter ends with [rad].
+double solo_tilt(const State& st, const Snake& s, const src2d::PoseProblem& problem, double length,
+                 const LettersSolo& solo, const std::string& file) {
+  State one = st;
+  one.snakes = {s};
+  one.last_step = -1;
+  Bodies b = place_bodies(problem, length, one.snakes, file, "/letters/snakes");
+  SimulationSpec<2> spec = solo.spec;
+  spec.splines = std::move(b.splines);
+  Simulation<2> sim(b.mesh, spec);
+  if (solo.friction) {
+    GroundFriction<2>::Options fo = *solo.friction;
+    fo.axis = b.axis;
+    sim.add_force_field(
+        std::make_shared<GroundFriction<2>>(sim.mesh(), sim.elasticity().masses(), fo));
+  }
+  const long n = std::lround(solo.duration / spec.dt);
+  for (long k = 0; k < n; ++k) {
+    control(sim, one);
+    sim.step();
+  }
+  return tilt(one.poses.at(s.letter).target, centreline(sim, one.snakes[0]));
+}
+
 } // namespace
 
-LettersSetup build_letters(const json& scene, const std::string& file, const Material& material) {
+LettersSetup build_letters(const json& scene, const std::string& file, const Material& material,
+                           const LettersSolo& solo) {
   const json& L = scene["letters"];
   const std::string ptr = "/letters";
   auto st = std::make_shared<State>();
@@ -325,6 +459,7 @@ LettersSetup build_letters(const json& scene, const std::string& file, const Mat
   st->wave.wavelength = L["wavelength"];
   st->steer_gain = L["steer_gain"], st->max_steer = L["max_steer"];
   st->arrive = L["arrive"], st->blend = L["blend"], st->max_crawl = L["max_crawl"];
+  st->curl_phase = L["curl_phase"];
   const double alpha_min = L["alpha_min"];
   st->alpha_floor = std::min(alpha_min, 1.0 - st->wave.amplitude - st->max_steer);
   st->alpha_floor = std::max(st->alpha_floor, 0.05);
@@ -369,56 +504,42 @@ LettersSetup build_letters(const json& scene, const std::string& file, const Mat
     st->poses.emplace(letter, std::move(p));
   }
 
-  // The merged mesh: every snake's copy moved to its start.
-  const Mesh<2>& m0 = *problem.mesh;
-  const int nv = m0.n_vertices(), ne = m0.n_elements();
-  const int ns = int(snakes.size());
-  Eigen::Matrix2Xd X(2, nv * ns), axis(2, nv * ns);
-  Simplex<2>::Elements T(3, ne * ns);
-  Eigen::Matrix2Xd centre_rest = problem.centreline;
-  const Vec2 mid(0.5 * body.shape.length, 0.0); // body centre in the body's own frame
-  LettersSetup out;
-  std::vector<Eigen::Matrix2Xd> centrelines;
-  for (int k = 0; k < ns; ++k) {
+  // The snakes: where each starts and along which line it approaches its place.
+  const bool calibrate = L["calibrate"];
+  for (size_t k = 0; k < snakes.size(); ++k) {
     const json& sj = snakes[k];
     Snake s;
     s.letter = sj["letter"];
     s.place = Vec2(sj["place"][0].get<double>(), sj["place"][1].get<double>());
-    // Approach heading: the one from which the letter comes out upright (the pose's tilt
-    // undone), unless the scene gives one.
+    // Heading: the one from which the static pose comes out upright (the pose's tilt undone),
+    // then calibrated by solo runs, unless the scene gives a heading or a start.
     const double upright = st->poses.at(s.letter).upright_heading;
-    s.heading0 =
-        sj.contains("heading") ? sj["heading"].get<double>() * std::numbers::pi / 180 : upright;
-    s.line = Vec2(std::cos(s.heading0), std::sin(s.heading0));
-    s.start = sj.contains("start")
-                  ? Vec2(sj["start"][0].get<double>(), sj["start"][1].get<double>())
-                  : Vec2(s.place - sj["approach"].get<double>() * s.line);
-    if (sj.contains("start")) s.line = (s.place - s.start).normalized();
-    const Eigen::Matrix2d R = Eigen::Rotation2Dd(s.heading0).toRotationMatrix();
-    auto place = [&](const Eigen::Matrix2Xd& P) {
-      return Eigen::Matrix2Xd((R * (P.colwise() - mid)).colwise() + s.start);
-    };
-    X.middleCols(k * nv, nv) = place(m0.rest());
-    axis.middleCols(k * nv, nv) = (R * Vec2::UnitX()).replicate(1, nv);
-    T.middleCols(k * ne, ne) = m0.elements().array() + k * nv;
-    s.v0 = k * nv, s.v1 = (k + 1) * nv;
-    for (const auto& e : m0.boundary_facets()) s.boundary.push_back({e[0] + k * nv, e[1] + k * nv});
-    for (int side = 0; side < 2; ++side) {
-      SplineSpec<2> sp = problem.spec.splines[side == 0 ? problem.left : problem.right];
-      sp.name = s.letter + (side == 0 ? " left" : " right");
-      sp.points = place(sp.points);
-      sp.activation.kind = Activation::Kind::External;
-      (side == 0 ? s.left : s.right) = int(out.splines.size());
-      out.splines.push_back(std::move(sp));
+    aim(s, sj.contains("heading") ? sj["heading"].get<double>() / kDeg : upright, sj["approach"]);
+    if (sj.contains("start")) {
+      s.start = Vec2(sj["start"][0].get<double>(), sj["start"][1].get<double>());
+      s.line = (s.place - s.start).normalized();
     }
-    centrelines.push_back(place(centre_rest));
+    s.calibrate = calibrate && !sj.contains("heading") && !sj.contains("start");
     st->snakes.push_back(std::move(s));
   }
-  try {
-    out.mesh = std::make_shared<const Mesh<2>>(X, T);
-  } catch (const Error& e) {
-    throw SceneError(file, ptr + "/snakes", e.what());
+  const double length = body.shape.length;
+  for (size_t k = 0; k < snakes.size(); ++k) {
+    Snake& s = st->snakes[k];
+    if (!s.calibrate) continue;
+    for (int run = 0; run < 3; ++run) {
+      const double tau = solo_tilt(*st, s, problem, length, solo, file);
+      s.solo_headings.push_back(s.heading0);
+      s.solo_tilts.push_back(tau);
+      aim(s, wrap(s.heading0 - tau), snakes[k]["approach"]);
+      if (std::abs(tau) < kUprightTolerance) break;
+    }
   }
+
+  // The merged mesh: every snake's copy moved to its start.
+  LettersSetup out;
+  Bodies b = place_bodies(problem, length, st->snakes, file, ptr + "/snakes");
+  const Eigen::Matrix2Xd& X = b.mesh->rest();
+  const int ns = int(st->snakes.size());
   // Bodies must not overlap at rest (one would bind the other's splines and friction).
   for (int k = 0; k < ns; ++k)
     for (int a = k + 1; a < ns; ++a) {
@@ -437,17 +558,9 @@ LettersSetup build_letters(const json& scene, const std::string& file, const Mat
                          "snake " + std::to_string(a) + " overlaps snake " + std::to_string(k) +
                              " at rest; move its start");
     }
-  {
-    const SpatialGrid<2> grid(*out.mesh);
-    BindOptions bary;
-    bary.scheme = Transfer::Barycentric;
-    bary.snap_outside = true;
-    for (int k = 0; k < ns; ++k) {
-      auto& s = st->snakes[k];
-      s.tracker = bind<2>(*out.mesh, grid, centrelines[k], bary, s.letter + " centreline").B;
-    }
-  }
-  out.axis = axis;
+  out.mesh = b.mesh;
+  out.splines = std::move(b.splines);
+  out.axis = b.axis;
   out.control = [st](Simulation<2>& sim) { control(sim, *st); };
   out.report = [st](const Simulation<2>& sim) { return report(sim, *st); };
   return out;

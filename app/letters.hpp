@@ -7,18 +7,26 @@
 // static solves of one free snake. During the run a controller (Scene::control) sets alpha every
 // step: a travelling wave on alternating sides (src2d/crawl.hpp) plus a steering contraction
 // proportional to the heading error towards the snake's place; when the body centre is within
-// `arrive` of its place, the wave blends into the letter's pose over `blend` seconds. The report
+// `arrive` of its place, it crawls on to the next moment the wave is at phase `curl_phase` (so
+// every snake starts its curl from the same shape of the wave) and the wave then blends into the
+// letter's pose over `blend` seconds. Each snake's heading is calibrated before the run: it
+// crawls and curls alone (same integrator, friction and duration; no rigid world, no other
+// snakes) from the heading the static pose suggests, and its heading is turned by the tilt its
+// letter came out with, until that is below 0.2 degrees (at most three solo runs; the ground is
+// the same in every direction, so one correction is usually enough). The report
 // ("letters") holds per snake the pose controller's errors and iterations, the crawl speed, the
 // final pose error of the dynamic run and the smallest distance to the other snakes.
 #pragma once
 
 #include "app/schema.hpp"
+#include "core/force_field.hpp"
 #include "core/scene.hpp"
 
 #include <Eigen/Core>
 
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -33,9 +41,19 @@ struct LettersSetup {
   std::function<std::string(const Simulation<2>&)> report;
 };
 
+/// What a snake's solo run (the upright calibration) steps with: the scene's integrator, its
+/// ground friction (the axis is set per snake) and its duration.
+struct LettersSolo {
+  SimulationSpec<2> spec;
+  std::optional<GroundFriction<2>::Options> friction;
+  double duration = 0;
+};
+
 /// Builds the bodies, splines and controller of a resolved scene's "letters" section; the
-/// material is the scene's. Runs the pose controller for every distinct letter. Throws
-/// SceneError naming the field.
-LettersSetup build_letters(const json& scene, const std::string& file, const Material& material);
+/// material is the scene's. Runs the pose controller for every distinct letter and, where the
+/// scene leaves a snake's heading and start open and /letters/calibrate is true, the snake's
+/// solo runs that find its upright heading. Throws SceneError naming the field.
+LettersSetup build_letters(const json& scene, const std::string& file, const Material& material,
+                           const LettersSolo& solo);
 
 } // namespace actspline::app

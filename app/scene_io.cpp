@@ -861,6 +861,56 @@ BindOptions bind_options(const json& t) {
   return b;
 }
 
+namespace {
+
+/// The integrator section of a resolved scene into spec (every field but the splines, loads and
+/// bodies).
+template <int D> void read_integrator(const json& in, SimulationSpec<D>& spec) {
+  const std::string type = in["type"];
+  spec.integrator = type == "symplectic-euler" ? Integrator::SymplecticEuler
+                    : type == "static"         ? Integrator::Static
+                    : type == "bdf2"           ? Integrator::BDF2
+                                               : Integrator::ImplicitEuler;
+  spec.dt = in["dt"];
+  spec.newton_iterations = in["newton_iterations"];
+  spec.newton_tolerance = in["newton_tolerance"];
+  spec.static_iterations = in["static_iterations"];
+  if (in.contains("tangent") && !in["tangent"].is_null())
+    spec.tangent = in["tangent"] == "exact" ? Tangent::Exact : Tangent::Warped;
+  spec.threads = in["threads"];
+  spec.implicit_splines = in["implicit_splines"];
+  spec.spline_jacobian = in["spline_jacobian"] == "local"
+                             ? SimulationSpec<D>::SplineJacobian::Local
+                             : SimulationSpec<D>::SplineJacobian::Exact;
+  spec.energy_limit = in["energy_limit"];
+  spec.guard_every = in["guard_every"];
+  spec.solver =
+      in["solver"] == "eigen-ldlt" ? LinearSolver::Kind::EigenLDLT : LinearSolver::Kind::Cholmod;
+  spec.refactor = in["refactor"] == "always" ? SimulationSpec<D>::Refactor::Always
+                                             : SimulationSpec<D>::Refactor::Adaptive;
+  spec.cg_tolerance = in["cg_tolerance"];
+  spec.cg_refactor = in["cg_refactor"];
+  spec.cg_max_iterations = in["cg_max_iterations"];
+}
+
+/// The ground friction of a resolved "friction" section, its axis along /friction/axis for
+/// n_vertices vertices.
+template <int D>
+typename GroundFriction<D>::Options friction_options(const json& f, int n_vertices,
+                                                     const std::string& file) {
+  typename GroundFriction<D>::Options fo;
+  fo.mu_axial = f["mu_axial"], fo.mu_normal = f["mu_normal"];
+  fo.regularize = f["regularize"], fo.gravity = f["gravity"];
+  const std::string axis = f["axis"];
+  const int a = axis == "x" ? 0 : axis == "y" ? 1 : 2;
+  if (a >= D) throw SceneError(file, "/friction/axis", "axis z needs a 3D scene");
+  fo.axis.setZero(D, n_vertices);
+  fo.axis.row(a).setOnes();
+  return fo;
+}
+
+} // namespace
+
 template <int D> LoadedScene<D> build_scene(const json& j, const std::string& file) {
   LoadedScene<D> sc;
   sc.name = std::filesystem::path(file).stem().string();
@@ -875,6 +925,8 @@ template <int D> LoadedScene<D> build_scene(const json& j, const std::string& fi
   m.thickness = mat["thickness"];
   m.rayleigh_mass = mat["rayleigh_mass"], m.rayleigh_stiffness = mat["rayleigh_stiffness"];
 
+  read_integrator(j["integrator"], sc.spec);
+
   // The body: a mesh, or the snakes of a letters scene (which also bring their splines).
   Eigen::Matrix<double, D, Eigen::Dynamic> body_axis;
   if (present(j, "letters")) {
@@ -883,7 +935,15 @@ template <int D> LoadedScene<D> build_scene(const json& j, const std::string& fi
         throw SceneError(file, "/mesh", "a letters scene generates its bodies; leave mesh out");
       if (!j["splines"].empty())
         throw SceneError(file, "/splines", "a letters scene generates its splines; leave them out");
-      LettersSetup L = build_letters(j, file, m);
+      // The letters' controller runs each snake alone once or twice before the run (to find the
+      // heading that brings its letter out upright): with the scene's integrator and friction.
+      LettersSolo solo;
+      solo.spec = sc.spec;
+      solo.duration = j["duration"];
+      if (j.contains("friction") && !j["friction"].is_null()) {
+        solo.friction = friction_options<2>(j["friction"], 0, file); // axis: per snake
+      }
+      LettersSetup L = build_letters(j, file, m, solo);
       sc.mesh = L.mesh;
       sc.spec.splines = std::move(L.splines);
       body_axis = L.axis;
@@ -946,42 +1006,9 @@ template <int D> LoadedScene<D> build_scene(const json& j, const std::string& fi
     sc.spec.splines.push_back(std::move(ss));
   }
 
-  const json& in = j["integrator"];
-  const std::string type = in["type"];
-  sc.spec.integrator = type == "symplectic-euler" ? Integrator::SymplecticEuler
-                       : type == "static"         ? Integrator::Static
-                       : type == "bdf2"           ? Integrator::BDF2
-                                                  : Integrator::ImplicitEuler;
-  sc.spec.dt = in["dt"];
-  sc.spec.newton_iterations = in["newton_iterations"];
-  sc.spec.newton_tolerance = in["newton_tolerance"];
-  sc.spec.static_iterations = in["static_iterations"];
-  if (in.contains("tangent") && !in["tangent"].is_null())
-    sc.spec.tangent = in["tangent"] == "exact" ? Tangent::Exact : Tangent::Warped;
-  sc.spec.threads = in["threads"];
-  sc.spec.implicit_splines = in["implicit_splines"];
-  sc.spec.spline_jacobian = in["spline_jacobian"] == "local"
-                                ? SimulationSpec<D>::SplineJacobian::Local
-                                : SimulationSpec<D>::SplineJacobian::Exact;
-  sc.spec.energy_limit = in["energy_limit"];
-  sc.spec.guard_every = in["guard_every"];
-  sc.spec.solver =
-      in["solver"] == "eigen-ldlt" ? LinearSolver::Kind::EigenLDLT : LinearSolver::Kind::Cholmod;
-  sc.spec.refactor = in["refactor"] == "always" ? SimulationSpec<D>::Refactor::Always
-                                                : SimulationSpec<D>::Refactor::Adaptive;
-  sc.spec.cg_tolerance = in["cg_tolerance"];
-  sc.spec.cg_refactor = in["cg_refactor"];
-  sc.spec.cg_max_iterations = in["cg_max_iterations"];
   if (j.contains("friction") && !j["friction"].is_null()) {
-    const json& f = j["friction"];
-    typename GroundFriction<D>::Options fo;
-    fo.mu_axial = f["mu_axial"], fo.mu_normal = f["mu_normal"];
-    fo.regularize = f["regularize"], fo.gravity = f["gravity"];
-    const std::string axis = f["axis"];
-    const int a = axis == "x" ? 0 : axis == "y" ? 1 : 2;
-    if (a >= D) throw SceneError(file, "/friction/axis", "axis z needs a 3D scene");
-    fo.axis.setZero(D, mesh.n_vertices());
-    fo.axis.row(a).setOnes();
+    typename GroundFriction<D>::Options fo =
+        friction_options<D>(j["friction"], mesh.n_vertices(), file);
     if (body_axis.cols() == mesh.n_vertices())
       fo.axis = body_axis; // each snake along its own heading
     sc.fields.push_back([fo](const Simulation<D>& sim) -> std::shared_ptr<ForceField<D>> {

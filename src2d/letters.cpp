@@ -150,13 +150,17 @@ Rigid2 fit_rigid(const Eigen::Matrix2Xd& from, const Eigen::Matrix2Xd& to) {
 }
 
 Alignment align_arclength(const Eigen::Matrix2Xd& moving, const Eigen::Matrix2Xd& fixed,
-                          int samples) {
+                          int samples, bool rotate) {
   if (samples < 2)
     fail("align_arclength", "samples must be >= 2 (got " + std::to_string(samples) + ")");
   Alignment a;
   const Eigen::Matrix2Xd m = resample(moving, samples);
   a.fixed = resample(fixed, samples);
-  a.transform = fit_rigid(m, a.fixed);
+  if (rotate) {
+    a.transform = fit_rigid(m, a.fixed);
+  } else { // the best translation alone: the one that matches the centroids
+    a.transform.t = a.fixed.rowwise().mean() - m.rowwise().mean();
+  }
   a.moved = a.transform.apply(m);
   a.distances = (a.moved - a.fixed).colwise().norm().transpose();
   a.rms = std::sqrt(a.distances.squaredNorm() / double(samples));

@@ -71,7 +71,9 @@ Rigid2 fit_rigid(const Eigen::Matrix2Xd& from, const Eigen::Matrix2Xd& to);
 
 /// The rigid alignment of `moving` onto `fixed` with arc-length correspondence: both are
 /// resampled to `samples` points evenly spaced in arc length (point i of one corresponds to
-/// point i of the other, i.e. the same fraction of each curve's length), then fit_rigid.
+/// point i of the other, i.e. the same fraction of each curve's length), then fit_rigid; with
+/// rotate = false the best translation alone (R = I, t = the centroids' difference), so that a
+/// turned curve counts as an error.
 struct Alignment {
   Rigid2 transform;          ///< moves `moving` onto `fixed`
   Eigen::Matrix2Xd moved;    ///< resampled `moving` after the transform
@@ -80,6 +82,6 @@ struct Alignment {
   double rms = 0, max = 0;   ///< of distances, in the curves' length unit
 };
 Alignment align_arclength(const Eigen::Matrix2Xd& moving, const Eigen::Matrix2Xd& fixed,
-                          int samples = 200);
+                          int samples = 200, bool rotate = true);
 
 } // namespace actspline::src2d

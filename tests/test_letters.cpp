@@ -129,6 +129,56 @@ TEST_CASE("a snake crawls towards its place, then curls into its letter") {
   CHECK(s["final_pose"]["rms_vs_equilibrium_widths"].get<double>() < 0.25);
 }
 
+TEST_CASE("the upright calibration: one correction turns a solo letter upright (the ground is the "
+          "same in every direction), and the scene's run of a lone snake is its solo run") {
+  // One coarse C snake with neither heading nor start: the scene calibrates its heading.
+  json j = one_snake();
+  json& sn = j["letters"]["snakes"][0];
+  sn.erase("start"), sn.erase("heading");
+  sn["approach"] = 0.1;
+  j["letters"]["curl_phase"] = 0.25;
+  j["duration"] = 2.5;
+  auto run = [&](const json& scene) {
+    json k = scene;
+    resolve(k, kFile);
+    const Scene<2> sc = build_scene<2>(k, kFile);
+    Simulation<2> sim = make_simulation(sc, kFile);
+    for (long i = 0; i < sc.steps; ++i) {
+      sc.control(sim);
+      sim.step();
+    }
+    return json::parse(sc.report(sim))["snakes"][0];
+  };
+  const json s = run(j);
+  INFO(s.dump());
+  const json& cal = s["upright_calibration"];
+  REQUIRE(cal["solo_tilts_deg"].size() >= 2);
+  // The static pose's heading leaves the letter turned by degrees; the heading turned back by
+  // that tilt brings it out upright, to round-off: the run is the same run turned.
+  CHECK(std::abs(cal["solo_tilts_deg"][0].get<double>()) > 1.0);
+  CHECK(std::abs(cal["solo_tilts_deg"][1].get<double>()) < 1e-6);
+  CHECK(cal["converged"] == true);
+  // Alone in the scene (no rigid world, no other snakes), the snake's run is its solo run: the
+  // letter ends upright, so the translation-only error is the rigid (shape) one.
+  CHECK(std::abs(s["final_pose"]["tilt_deg"].get<double>()) < 1e-6);
+  CHECK(s["final_pose"]["upright_rms_widths"].get<double>() ==
+        doctest::Approx(s["final_pose"]["rms_widths"].get<double>()).epsilon(1e-6));
+  // Without the calibration the snake starts from the static pose's heading: its letter ends
+  // with the first solo run's tilt, and the turn now counts in the translation-only error.
+  json raw = j;
+  raw["letters"]["calibrate"] = false;
+  const json u = run(raw);
+  CHECK(u["final_pose"]["tilt_deg"].get<double>() ==
+        doctest::Approx(cal["solo_tilts_deg"][0].get<double>()).epsilon(1e-6));
+  CHECK(u["final_pose"]["upright_rms_widths"].get<double>() >
+        u["final_pose"]["rms_widths"].get<double>() + 0.05);
+  CHECK(u["upright_calibration"]["calibrated"] == false);
+  // The curl starts at the wave's curl phase (f = 1 Hz): t_curl = n + 0.25 s, to one step.
+  const double t_curl = s["crawl"]["curl_time"];
+  CHECK(s["crawl"]["arrived"] == true);
+  CHECK(std::abs(std::remainder(t_curl - 0.25, 1.0)) < 0.004 + 1e-9);
+}
+
 TEST_CASE("letters scenes reject bad input with the file, the pointer and what is allowed") {
   {
     json j = one_snake();

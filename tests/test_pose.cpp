@@ -132,6 +132,28 @@ TEST_CASE("rigid alignment recovers a known rotation and translation exactly") {
   CHECK(align_arclength(P, M, 100).rms > 0.05);
 }
 
+TEST_CASE("translation-only alignment: a shift costs nothing, a turn by theta costs "
+          "2 sin(theta / 2) times the RMS distance from the centroid") {
+  // 200 points evenly spaced on a circle's arc (equal chords: the alignment's resampling keeps
+  // them); turned about its own centroid c, each point moves by 2 sin(theta / 2) |p - c|, and
+  // the centroids still coincide, so the best translation is zero and the RMS distance is
+  // 2 sin(theta / 2) RMS |p - c|.
+  const Eigen::Matrix2Xd P = arc(0.4, 0.3, 4.2, 200);
+  const Eigen::Vector2d c = P.rowwise().mean();
+  const double rms_radius =
+      std::sqrt((P.colwise() - c).colwise().squaredNorm().sum() / double(P.cols()));
+  for (double th : {0.0, 2 * kPi / 180, 0.3}) {
+    Rigid2 turn;
+    turn.R << std::cos(th), -std::sin(th), std::sin(th), std::cos(th);
+    turn.t = c - turn.R * c + Eigen::Vector2d(1.5, -0.7); // about c, then shifted
+    const Eigen::Matrix2Xd Q = turn.apply(P);
+    const Alignment fixed_angle = align_arclength(P, Q, 200, false);
+    CHECK(fixed_angle.transform.R == Eigen::Matrix2d::Identity());
+    CHECK(fixed_angle.rms == doctest::Approx(2 * std::sin(th / 2) * rms_radius).epsilon(1e-9));
+    CHECK(align_arclength(P, Q, 200).rms < 1e-12); // the rigid fit undoes the turn
+  }
+}
+
 TEST_CASE("the glyph reader rejects bad input with one line: file, pointer, what is allowed") {
   CHECK(reader_error("[1, 2]") == "g.json: a glyph file must be a JSON object with \"glyphs\"");
   CHECK(reader_error(R"({"letters": {}})") ==
