@@ -131,6 +131,16 @@ template <int D> json metrics(const Simulation<D>& sim) {
   m["kinetic_energy"] = sim.kinetic_energy();
   m["elastic_energy"] = sim.elastic_energy();
   m["spline_energy"] = sim.spline_energy();
+  // Kinetic + elastic + spline energy + the mesh's potential in gravity, -sum m_j g . (x_j - X_j):
+  // conserved by the exact flow of a scene without damping, friction, loads or bones (lesson 11
+  // measures what the integrators lose of it). Loads and bones' own masses are not in it.
+  double gravity_potential = 0;
+  if (sim.spec().gravity.squaredNorm() > 0)
+    gravity_potential = -(sim.spec().gravity.transpose() *
+                          ((sim.x() - sim.mesh().rest()) * sim.masses().asDiagonal()))
+                             .sum();
+  m["mechanical_energy"] =
+      sim.kinetic_energy() + sim.elastic_energy() + sim.spline_energy() + gravity_potential;
   m["max_displacement"] = sim.max_displacement();
   // Where the body is (a crawl's distance, lesson 10): the vertices' mass-weighted mean
   // position (lumped masses; a bone's own mass is not in them).

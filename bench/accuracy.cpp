@@ -107,7 +107,8 @@ std::string num(double v) {
 std::string label(const SceneDef& d, const Settings& s) {
   std::string l = d.mesh_a + "=" + std::to_string(s.na) + " " + d.mesh_b + "=" +
                   std::to_string(s.nb) + ", " + s.integrator + " dt=" + num(s.dt);
-  if (s.integrator == "implicit-euler") l += " N=" + std::to_string(s.newton);
+  if (s.integrator == "implicit-euler" || s.integrator == "bdf2")
+    l += " N=" + std::to_string(s.newton);
   if (s.newton_tol != 1e-8) l += " tol=" + num(s.newton_tol);
   if (s.cg_tol != 1e-4) l += " cg=" + num(s.cg_tol);
   l += ", " + s.model;
@@ -367,13 +368,24 @@ std::pair<std::vector<double>, double> orders(const std::vector<double>& v,
 // --- The sweep --------------------------------------------------------------------------------
 
 /// Which chart group a configuration belongs to (the first sweep that asked for it).
-enum Group { kDefault, kDtMesh, kFine, kNewton, kModel, kSymplectic, kStatic, kCg, kGroupCount };
+enum Group {
+  kDefault,
+  kDtMesh,
+  kFine,
+  kNewton,
+  kModel,
+  kSymplectic,
+  kStatic,
+  kCg,
+  kBdf2,
+  kGroupCount
+};
 // Short: the chart's legend has three columns under the plot.
 const char* const kGroupNames[kGroupCount] = {
-    "lesson default", "IE: dt, mesh", "IE: mesh, ref. dt", "IE: Newton > 1", "model, transfer",
-    "symplectic",     "static",       "IE: CG tolerance"};
-const unsigned kGroupColours[kGroupCount] = {0xD00000, 0x0072B2, 0x009E73, 0xCC79A7,
-                                             0xE69F00, 0x56B4E9, 0x8C8C8C, 0x6A3D9A};
+    "lesson default", "IE: dt, mesh", "mesh, ref. dt",    "IE: Newton > 1", "model, transfer",
+    "symplectic",     "static",       "IE: CG tolerance", "BDF2: dt, mesh"};
+const unsigned kGroupColours[kGroupCount] = {0xD00000, 0x0072B2, 0x009E73, 0xCC79A7, 0xE69F00,
+                                             0x56B4E9, 0x8C8C8C, 0x6A3D9A, 0x111111};
 
 struct Plan {
   std::vector<std::pair<Group, Settings>> configs;
@@ -383,13 +395,17 @@ struct Plan {
 /// What to sweep around the lesson's settings (mesh values are cells along the body; the cells
 /// across follow at the lesson's aspect).
 struct Sweep {
-  std::vector<double> dts;                    ///< implicit Euler at the lesson's mesh
-  std::vector<int> meshes_default_dt;         ///< at the lesson's dt
-  std::vector<int> grid_meshes;               ///< mesh x dt grid ...
-  std::vector<double> grid_dts;               ///< ... (implicit Euler, one Newton step)
-  std::vector<int> meshes_fine_dt;            ///< at the reference's dt and tolerances
-  std::vector<double> symplectic_dts;         ///< symplectic Euler at the lesson's mesh
-  std::vector<std::pair<double, int>> newton; ///< (dt, iterations) at the lesson's mesh
+  std::vector<double> dts;                         ///< implicit Euler at the lesson's mesh
+  std::vector<int> meshes_default_dt;              ///< at the lesson's dt
+  std::vector<int> grid_meshes;                    ///< mesh x dt grid ...
+  std::vector<double> grid_dts;                    ///< ... (implicit Euler, one Newton step)
+  std::vector<int> meshes_fine_dt;                 ///< at the reference's dt and tolerances
+  std::vector<double> symplectic_dts;              ///< symplectic Euler at the lesson's mesh
+  std::vector<double> bdf2_dts;                    ///< BDF2 at the lesson's mesh and Newton steps
+  std::vector<int> bdf2_grid_meshes;               ///< BDF2 mesh x dt grid ...
+  std::vector<double> bdf2_grid_dts;               ///< ... (the lesson's Newton steps)
+  std::vector<std::pair<double, int>> bdf2_newton; ///< BDF2 (dt, iterations) at the lesson's mesh
+  std::vector<std::pair<double, int>> newton;      ///< (dt, iterations) at the lesson's mesh
   bool models = true; ///< linear (implicit and explicit splines) and neo-hookean
   std::vector<std::pair<std::string, double>> transfers; ///< (scheme, radius / lesson's radius)
   std::vector<int> edges_meshes; ///< meshes with the lesson's radius in edges (if it is)
@@ -454,6 +470,7 @@ Plan make_plan(const SceneDef& d, const Settings& def, double radius_m, const Sw
     }
   for (int na : w.meshes_fine_dt) {
     Settings s = at_mesh(def, na);
+    s.integrator = reference.integrator;
     s.dt = reference.dt, s.newton = reference.newton, s.newton_tol = reference.newton_tol;
     s.cg_tol = reference.cg_tol;
     add("mesh (reference dt and tolerances)", kFine, s);
@@ -470,6 +487,28 @@ Plan make_plan(const SceneDef& d, const Settings& def, double radius_m, const Sw
     s.integrator = "symplectic-euler";
     s.dt = dt;
     add("symplectic dt", kSymplectic, s);
+  }
+  // BDF2 (second order): the same Newton steps, tolerances and physics as the lesson; the series
+  // "bdf2 dt" gives its order in dt, the grid what a finer mesh at a large step costs.
+  for (double dt : w.bdf2_dts) {
+    Settings s = def;
+    s.integrator = "bdf2";
+    s.dt = dt;
+    add("bdf2 dt", kBdf2, s);
+  }
+  for (int na : w.bdf2_grid_meshes)
+    for (double dt : w.bdf2_grid_dts) {
+      Settings s = at_mesh(def, na);
+      s.integrator = "bdf2";
+      s.dt = dt;
+      add("bdf2 mesh x dt", kBdf2, s);
+    }
+  for (auto [dt, n] : w.bdf2_newton) {
+    Settings s = def;
+    s.integrator = "bdf2";
+    s.dt = dt;
+    s.newton = n;
+    add("bdf2 newton iterations", kBdf2, s);
   }
   if (w.models) {
     Settings s = def;
@@ -547,9 +586,10 @@ json run_scene(const bench::Options& opt, const SceneDef& d, const Sweep& w,
   };
   const bench::Stopwatch scene_clock;
   const RunOut ref = run_ref("reference", reference);
-  // The time reference: Richardson extrapolation 2 x(dt) - x(2 dt) of two runs on the lesson's
-  // mesh, which removes backward Euler's O(dt) error term (symplectic Euler at small steps is
-  // more accurate than implicit Euler at the same step: its temporal errors need this).
+  // The time reference: BDF2 at a tiny dt on the lesson's mesh, Richardson-extrapolated,
+  // x(dt) + (x(dt) - x(2 dt)) / 3, which removes BDF2's O(dt^2) error term (symplectic Euler
+  // at small steps and BDF2 are far more accurate than implicit Euler at the same step: their
+  // temporal errors need this).
   RunOut tref = run_ref("time reference", time_reference);
   double richardson_correction = 0;
   {
@@ -558,14 +598,15 @@ json run_scene(const bench::Options& opt, const SceneDef& d, const Sweep& w,
     const RunOut c = run_ref("time reference (2 dt)", coarse);
     std::vector<double> corr;
     for (size_t t = 0; t < tref.at.size(); ++t) {
-      const Points dx = tref.at[t].x - c.at[t].x; // ~ the O(dt) error of the fine run
+      // ~ the O(dt^2) error of the fine run: x(2 dt) - x(dt) ~ 3 C dt^2.
+      const Points dx = (tref.at[t].x - c.at[t].x) / 3;
       const Eigen::VectorXd& wv = tref.mesh->vertex_volumes();
       corr.push_back(std::sqrt((dx.colwise().squaredNorm().transpose().array() * wv.array()).sum() /
                                wv.sum()) /
                      (tref.mesh->upper() - tref.mesh->lower()).maxCoeff());
-      tref.at[t].x = 2 * tref.at[t].x - c.at[t].x;
+      tref.at[t].x += (tref.at[t].x - c.at[t].x) / 3;
       for (size_t i = 0; i < tref.at[t].p.size(); ++i)
-        tref.at[t].p[i] = 2 * tref.at[t].p[i] - c.at[t].p[i];
+        tref.at[t].p[i] += (tref.at[t].p[i] - c.at[t].p[i]) / 3;
     }
     richardson_correction = rms(corr);
     tref.loop_cpu_s += c.loop_cpu_s;
@@ -581,14 +622,14 @@ json run_scene(const bench::Options& opt, const SceneDef& d, const Sweep& w,
                 {"fallback_points", ref.fallback_points},
                 {"wall_time_s", ref.loop_s + ref.bind_s},
                 {"time_per_simulated_second", ref.loop_cpu_s / times.back()}};
-  json j_tref = {
-      {"settings", to_json(d, time_reference)},
-      {"label", label(d, time_reference)},
-      {"vertices", tref.mesh->n_vertices()},
-      {"richardson", "2 x(dt) - x(2 dt), dt = " + num(time_reference.dt) + " s; both runs timed"},
-      {"fine_run_error_estimate", richardson_correction},
-      {"wall_time_s", tref.loop_s + tref.bind_s},
-      {"time_per_simulated_second", tref.loop_cpu_s / times.back()}};
+  json j_tref = {{"settings", to_json(d, time_reference)},
+                 {"label", label(d, time_reference)},
+                 {"vertices", tref.mesh->n_vertices()},
+                 {"richardson", "x(dt) + (x(dt) - x(2 dt)) / 3 (BDF2), dt = " +
+                                    num(time_reference.dt) + " s; both runs timed"},
+                 {"fine_run_error_estimate", richardson_correction},
+                 {"wall_time_s", tref.loop_s + tref.bind_s},
+                 {"time_per_simulated_second", tref.loop_cpu_s / times.back()}};
   {
     // How far the two references are apart (the time reference's spatial error) and, for the
     // bar, how close the fine reference is to the analytic strain.
@@ -792,6 +833,8 @@ json run_scene(const bench::Options& opt, const SceneDef& d, const Sweep& w,
   };
   add_order("dt, implicit Euler", "dt", "/settings/dt", "/temporal_error",
             "temporal error (against the same mesh at a tiny dt), lesson mesh, one Newton step");
+  add_order("dt, BDF2", "bdf2 dt", "/settings/dt", "/temporal_error",
+            "temporal error (against the same mesh at a tiny dt), lesson mesh and Newton steps");
   add_order("dt, symplectic Euler", "symplectic dt", "/settings/dt", "/temporal_error",
             "temporal error (against the same mesh at a tiny dt), stable steps only");
   add_order("h, at the reference's dt", "mesh (reference dt and tolerances)", "/h_m", "/error",
@@ -887,6 +930,59 @@ json run_scene(const bench::Options& opt, const SceneDef& d, const Sweep& w,
   for (double t : times) times_s += (times_s.empty() ? "" : ", ") + num(t);
   chart("error", front, d.title + ": error vs run time (RMS, t = " + times_s + " s)",
         "RMS displacement error / body size", d.name + "_error_vs_time.png", false);
+  {
+    // The order plot: each integrator's temporal error against dt on the lesson's mesh, with
+    // slopes 1 and 2 for the eye (through each first-order and second-order series' largest dt).
+    struct Kind {
+      const char *series, *name;
+      Group group;
+      int order;
+    };
+    const Kind kinds[] = {{"dt", "implicit Euler", kDtMesh, 1},
+                          {"bdf2 dt", "BDF2", kBdf2, 2},
+                          {"symplectic dt", "symplectic Euler", kSymplectic, 1}};
+    std::vector<render::Line> lines, guides;
+    for (const Kind& k : kinds) {
+      auto it = std::find_if(plan.series.begin(), plan.series.end(),
+                             [&](const auto& e) { return e.first == k.series; });
+      if (it == plan.series.end()) continue;
+      std::vector<std::pair<double, double>> pts;
+      for (int c : it->second) {
+        const int r = row_of[size_t(c)];
+        if (r >= 0 && rows[size_t(r)]["temporal_error"].is_number())
+          pts.push_back({rows[size_t(r)]["settings"]["dt"], rows[size_t(r)]["temporal_error"]});
+      }
+      if (pts.size() < 2) continue;
+      std::sort(pts.begin(), pts.end());
+      render::Line l;
+      l.label = k.name;
+      l.colour = kGroupColours[k.group];
+      l.markers = true;
+      for (auto [dt, e] : pts) l.x.push_back(dt), l.y.push_back(e);
+      lines.push_back(l);
+      render::Line g;
+      g.label = k.order == 1 ? "slope 1" : "slope 2";
+      g.colour = 0x8C8C8C;
+      g.dotted = true;
+      const auto [dt1, e1] = pts.back();
+      for (auto [dt, e] : pts) g.x.push_back(dt), g.y.push_back(e1 * std::pow(dt / dt1, k.order));
+      if (std::none_of(guides.begin(), guides.end(),
+                       [&](const render::Line& o) { return o.label == g.label; }))
+        guides.push_back(g);
+    }
+    if (!lines.empty()) {
+      lines.insert(lines.begin(), guides.begin(), guides.end());
+      render::ChartOptions co;
+      co.title = d.title + ": time error against dt (lesson mesh; RMS, t = " + times_s + " s)";
+      co.x_label = "dt [s]";
+      co.y_label = "RMS displacement error vs tiny dt / body size";
+      co.width = 1000;
+      co.height = 700;
+      const std::string path = opt.out_dir + "/accuracy/" + d.name + "_order_dt.png";
+      render::render_loglog(lines, co, path);
+      charts_out.push_back(path);
+    }
+  }
   if (d.with_static)
     chart("final_error", final_front,
           d.title + ": error at t = " + num(times.back()) + " s vs run time",
@@ -936,7 +1032,10 @@ json run_accuracy(const bench::Options& opt) {
   Sweep wb, ws;
   // Reference solver settings: the time step and tolerance given, Newton steps as given, and
   // conjugate gradients to 1e-12.
+  // Both references step with BDF2 (second order): their own time error is then far below
+  // that of any configuration's.
   auto tight = [](Settings& s, int na, int nb, double dt, int newton) {
+    s.integrator = "bdf2";
     s.na = na, s.nb = nb, s.dt = dt, s.newton = newton, s.newton_tol = 1e-10, s.cg_tol = 1e-12;
   };
   if (opt.quick) {
@@ -947,12 +1046,14 @@ json run_accuracy(const bench::Options& opt) {
     wb.dts = {4e-3, 2e-3};
     wb.meshes_fine_dt = {10, 20};
     wb.symplectic_dts = {1.25e-4};
+    wb.bdf2_dts = {4e-3, 2e-3};
     wb.models = false;
     wb.transfers = {{"barycentric", 1.0}};
     wb.static_meshes = {20};
     tight(ref_snake, 60, 6, 5e-4, 2);
     tight(tref_snake, 0, 0, 2.5e-4, 2);
     ws.dts = {4e-3};
+    ws.bdf2_dts = {4e-3};
     ws.meshes_fine_dt = {20, 30};
     ws.models = false;
   } else {
@@ -967,6 +1068,10 @@ json run_accuracy(const bench::Options& opt) {
     wb.grid_dts = {4e-3, 2e-3, 5e-4};
     wb.meshes_fine_dt = {10, 20, 40, 80};
     wb.symplectic_dts = {2.5e-4, 1.25e-4, 6.25e-5, 3.125e-5};
+    wb.bdf2_dts = {8e-3, 4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4};
+    wb.bdf2_grid_meshes = {20, 80};
+    wb.bdf2_grid_dts = {8e-3, 4e-3, 2e-3};
+    wb.bdf2_newton = {{4e-3, 2}, {2e-3, 2}};
     wb.newton = {{1e-3, 2}, {1e-3, 4}, {4e-3, 1}, {4e-3, 2}, {4e-3, 4}};
     wb.transfers = {
         {"barycentric", 1.0}, {"average", 1.0}, {"consistent", 0.5}, {"consistent", 2.0}};
@@ -985,6 +1090,12 @@ json run_accuracy(const bench::Options& opt) {
     // The snake's tapered tips have edges of ~2 mm: explicit steps with its Rayleigh damping are
     // stable only below ~1e-6 s. Two attempts document that (they fail within a few steps).
     ws.symplectic_dts = {3.125e-5, 7.8125e-6};
+    ws.bdf2_dts = {8e-3, 4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4};
+    ws.bdf2_grid_meshes = {30, 90};
+    ws.bdf2_grid_dts = {8e-3, 4e-3, 2e-3};
+    // With one Newton step of the warped tangent BDF2 is only first order on the turning snake
+    // (the step's linearisation error is O(dt^2) a step); converged steps restore order 2.
+    ws.bdf2_newton = {{8e-3, 2}, {8e-3, 4}, {4e-3, 2}, {4e-3, 4}, {2e-3, 2}, {2e-3, 4}};
     ws.newton = {{1e-3, 2}, {1e-3, 4}, {4e-3, 1}, {4e-3, 2}, {4e-3, 4}};
     ws.transfers = {
         {"barycentric", 1.0}, {"average", 1.0}, {"consistent", 2.0 / 3.0}, {"consistent", 2.0}};
