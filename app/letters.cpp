@@ -12,8 +12,12 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <future>
+#include <iomanip>
 #include <map>
 #include <numbers>
+#include <optional>
+#include <sstream>
 
 namespace actspline::app {
 
@@ -76,6 +80,7 @@ struct Snake {
   std::vector<std::array<int, 2>> boundary;
   // The upright calibration: each solo run's heading and the tilt its letter came out with.
   bool calibrate = false;
+  bool solo_curled = true; // false: the last solo run ended before its snake curled
   std::vector<double> solo_headings, solo_tilts; // [rad]
   // Run state.
   int phase = 0;         // 0 crawling, 1 curling
@@ -226,6 +231,11 @@ constexpr double kDeg = 180 / std::numbers::pi;
 // A calibration that did not bring the solo letter within this of upright is reported.
 constexpr double kUprightTolerance = 0.2 / kDeg; // [rad]
 
+bool calibration_converged(const Snake& s) {
+  return s.solo_curled && !s.solo_tilts.empty() &&
+         std::abs(s.solo_tilts.back()) < kUprightTolerance;
+}
+
 json calibration_json(const Snake& s) {
   json h = json::array(), t = json::array();
   for (double v : s.solo_headings) h.push_back(v * kDeg);
@@ -234,8 +244,7 @@ json calibration_json(const Snake& s) {
           {"heading_deg", s.heading0 * kDeg},
           {"solo_headings_deg", h},
           {"solo_tilts_deg", t},
-          {"converged", !s.calibrate || (!s.solo_tilts.empty() &&
-                                         std::abs(s.solo_tilts.back()) < kUprightTolerance)}};
+          {"converged", s.calibrate ? json(calibration_converged(s)) : json(nullptr)}};
 }
 
 json pose_json(const Pose& p) {
@@ -273,7 +282,14 @@ std::string report(const Simulation<2>& sim, State& st) {
         << " body widths RMS, above its tolerance /letters/pose_tolerance = " << st.pose_tolerance;
       warnings.push_back(w.str());
     }
-    if (s.calibrate && std::abs(s.solo_tilts.back()) >= kUprightTolerance) {
+    if (s.calibrate && !s.solo_curled) {
+      std::ostringstream w;
+      w << std::setprecision(3) << "letters: the upright calibration of snake " << s.letter
+        << " left its heading at " << s.heading0 * kDeg
+        << " degrees: alone, it had not curled by the end of the run (reach the place sooner, "
+           "or lower /letters/max_crawl)";
+      warnings.push_back(w.str());
+    } else if (s.calibrate && !calibration_converged(s)) {
       std::ostringstream w;
       w << std::setprecision(3) << "letters: the upright calibration of snake " << s.letter
         << " stopped after " << s.solo_tilts.size() << " solo runs with its letter "
@@ -289,9 +305,10 @@ std::string report(const Simulation<2>& sim, State& st) {
       warnings.push_back(w.str());
     } else if (s.phase == 0) {
       std::ostringstream w;
-      w << std::setprecision(3) << "letters: snake " << s.letter
-        << " was still crawling when the run ended (t = " << sim.time() << " s, "
-        << (s.place - s.com_last).norm() << " m from its place): no letter formed";
+      w << std::setprecision(3) << "letters: snake " << s.letter << " was still crawling"
+        << (s.arrived ? " (arrived, waiting for /letters/curl_phase)" : "")
+        << " when the run ended (t = " << sim.time() << " s, " << (s.place - s.com_last).norm()
+        << " m from its place): no letter formed";
       warnings.push_back(w.str());
     }
     // The dynamic pose against the glyph, as the controller measures it: the target scaled to
@@ -404,28 +421,39 @@ Bodies place_bodies(const src2d::PoseProblem& problem, double length, std::vecto
 
 // The upright calibration's solo run: snake s alone (no rigid world, no other snakes) through
 // the scene's whole run with its controller, the scene's integrator and ground friction; returns
-// the tilt its letter ends with [rad].
-double solo_tilt(const State& st, const Snake& s, const src2d::PoseProblem& problem, double length,
-                 const LettersSolo& solo, const std::string& file) {
+// the tilt its letter ends with [rad], or nothing when the snake had not curled by the end (its
+// tilt then says nothing about the letter). A run that fails is a SceneError naming the snake.
+std::optional<double> solo_tilt(const State& st, const Snake& s, const src2d::PoseProblem& problem,
+                                double length, const LettersSolo& solo, const std::string& file,
+                                const std::string& ptr) {
   State one = st;
   one.snakes = {s};
   one.last_step = -1;
-  Bodies b = place_bodies(problem, length, one.snakes, file, "/letters/snakes");
+  Bodies b = place_bodies(problem, length, one.snakes, file, ptr);
   SimulationSpec<2> spec = solo.spec;
   spec.splines = std::move(b.splines);
-  Simulation<2> sim(b.mesh, spec);
-  if (solo.friction) {
-    GroundFriction<2>::Options fo = *solo.friction;
-    fo.axis = b.axis;
-    sim.add_force_field(
-        std::make_shared<GroundFriction<2>>(sim.mesh(), sim.elasticity().masses(), fo));
+  try {
+    Simulation<2> sim(b.mesh, spec);
+    if (solo.friction) {
+      GroundFriction<2>::Options fo = *solo.friction;
+      fo.axis = b.axis;
+      sim.add_force_field(
+          std::make_shared<GroundFriction<2>>(sim.mesh(), sim.elasticity().masses(), fo));
+    }
+    for (long k = 0; k < solo.steps; ++k) {
+      control(sim, one);
+      sim.step();
+    }
+    if (one.snakes[0].phase != 1) return std::nullopt;
+    return tilt(one.poses.at(s.letter).target, centreline(sim, one.snakes[0]));
+  } catch (const Error& e) {
+    std::ostringstream w;
+    w << std::setprecision(4) << "the upright calibration's solo run " << s.solo_tilts.size() + 1
+      << " of snake " << s.letter << " (heading " << s.heading0 * kDeg
+      << " deg) failed: " << e.what()
+      << "; give the snake a heading, or set /letters/calibrate to false";
+    throw SceneError(file, ptr, w.str());
   }
-  const long n = std::lround(solo.duration / spec.dt);
-  for (long k = 0; k < n; ++k) {
-    control(sim, one);
-    sim.step();
-  }
-  return tilt(one.poses.at(s.letter).target, centreline(sim, one.snakes[0]));
 }
 
 } // namespace
@@ -522,17 +550,49 @@ LettersSetup build_letters(const json& scene, const std::string& file, const Mat
     s.calibrate = calibrate && !sj.contains("heading") && !sj.contains("start");
     st->snakes.push_back(std::move(s));
   }
+  // The upright calibration: turn each snake's heading back by the tilt its solo letter ends
+  // with, until that is within tolerance (at most three solo runs; the last heading is the one
+  // whose tilt was measured). Snakes of the same letter and approach have the same solo run
+  // (turned and moved), so each pair is run once. The snakes' calibrations are independent:
+  // each runs on its own thread (its own State copy and Simulation).
   const double length = body.shape.length;
+  State proto = *st; // the controller's settings and poses, no snakes
+  proto.snakes.clear();
+  auto calibrate_one = [&proto, &problem, length, &solo, &file](Snake s, double approach,
+                                                                std::string at) {
+    for (int run = 0; run < 3; ++run) {
+      const std::optional<double> tau = solo_tilt(proto, s, problem, length, solo, file, at);
+      s.solo_headings.push_back(s.heading0);
+      s.solo_curled = tau.has_value();
+      if (!tau) break; // it never curled: the heading stays, and the report warns
+      s.solo_tilts.push_back(*tau);
+      if (std::abs(*tau) < kUprightTolerance) {
+        aim(s, wrap(s.heading0 - *tau), approach);
+        break;
+      }
+      if (run < 2) aim(s, wrap(s.heading0 - *tau), approach);
+    }
+    return s;
+  };
+  std::map<std::pair<std::string, double>, size_t> first; // (letter, approach) -> snake
+  std::vector<std::pair<size_t, std::future<Snake>>> tasks;
+  for (size_t k = 0; k < snakes.size(); ++k) {
+    const Snake& s = st->snakes[k];
+    if (!s.calibrate || first.count({s.letter, snakes[k]["approach"]})) continue;
+    first[{s.letter, snakes[k]["approach"]}] = k;
+    tasks.emplace_back(k, std::async(std::launch::async, calibrate_one, s,
+                                     snakes[k]["approach"].get<double>(),
+                                     ptr + "/snakes/" + std::to_string(k)));
+  }
+  for (auto& [k, task] : tasks) st->snakes[k] = task.get(); // (rethrows a solo run's error)
   for (size_t k = 0; k < snakes.size(); ++k) {
     Snake& s = st->snakes[k];
     if (!s.calibrate) continue;
-    for (int run = 0; run < 3; ++run) {
-      const double tau = solo_tilt(*st, s, problem, length, solo, file);
-      s.solo_headings.push_back(s.heading0);
-      s.solo_tilts.push_back(tau);
-      aim(s, wrap(s.heading0 - tau), snakes[k]["approach"]);
-      if (std::abs(tau) < kUprightTolerance) break;
-    }
+    const Snake& twin = st->snakes[first.at({s.letter, snakes[k]["approach"]})];
+    if (&twin == &s) continue;
+    s.solo_headings = twin.solo_headings, s.solo_tilts = twin.solo_tilts;
+    s.solo_curled = twin.solo_curled;
+    aim(s, twin.heading0, snakes[k]["approach"]);
   }
 
   // The merged mesh: every snake's copy moved to its start.
@@ -553,6 +613,11 @@ LettersSetup build_letters(const json& scene, const std::string& file, const Mat
             meet = true;
             break;
           }
+      if (meet && B.calibrate)
+        throw SceneError(file, ptr + "/snakes/" + std::to_string(a),
+                         "snake " + std::to_string(a) + " overlaps snake " + std::to_string(k) +
+                             " at rest at the heading of the upright calibration; move its place "
+                             "or shorten its approach");
       if (meet)
         throw SceneError(file, ptr + "/snakes/" + std::to_string(a) + "/start",
                          "snake " + std::to_string(a) + " overlaps snake " + std::to_string(k) +

@@ -6,16 +6,22 @@
 // alpha on both sides for each letter's glyph (lessons/.../glyphs.json, app/glyphs.hpp) by
 // static solves of one free snake. During the run a controller (Scene::control) sets alpha every
 // step: a travelling wave on alternating sides (src2d/crawl.hpp) plus a steering contraction
-// proportional to the heading error towards the snake's place; when the body centre is within
-// `arrive` of its place, it crawls on to the next moment the wave is at phase `curl_phase` (so
-// every snake starts its curl from the same shape of the wave) and the wave then blends into the
-// letter's pose over `blend` seconds. Each snake's heading is calibrated before the run: it
-// crawls and curls alone (same integrator, friction and duration; no rigid world, no other
-// snakes) from the heading the static pose suggests, and its heading is turned by the tilt its
-// letter came out with, until that is below 0.2 degrees (at most three solo runs; the ground is
-// the same in every direction, so one correction is usually enough). The report
-// ("letters") holds per snake the pose controller's errors and iterations, the crawl speed, the
-// final pose error of the dynamic run and the smallest distance to the other snakes.
+// proportional to the heading error towards a point on the snake's approach line. When the body
+// centre is `arrive` before its place along that line, the snake crawls on to the next moment
+// the wave is at phase `curl_phase` (every curl starts at the same phase of the wave), and the
+// wave then blends into the letter's pose over `blend` seconds.
+//
+// Each snake's heading is calibrated before the run (`calibrate`; snakes without heading and
+// start): it crawls and curls alone (same integrator, friction and number of steps; no rigid
+// world, no other snakes) from the heading the static pose suggests, and its heading is turned
+// back by the tilt its letter came out with, until that is below 0.2 degrees (at most three
+// solo runs; the ground is the same in every direction, so one correction is enough to
+// round-off). One thread per snake; snakes of the same letter and approach share the runs.
+//
+// The report ("letters") holds per snake the pose controller's errors and iterations, the crawl
+// speed, the final pose error of the dynamic run (after a rigid fit: the shape; after a
+// translation only: the letter as a reader sees it, turned or not), the calibration's solo runs
+// and the smallest distance to the other snakes.
 #pragma once
 
 #include "app/schema.hpp"
@@ -42,11 +48,11 @@ struct LettersSetup {
 };
 
 /// What a snake's solo run (the upright calibration) steps with: the scene's integrator, its
-/// ground friction (the axis is set per snake) and its duration.
+/// ground friction (the axis is set per snake) and its number of steps.
 struct LettersSolo {
   SimulationSpec<2> spec;
   std::optional<GroundFriction<2>::Options> friction;
-  double duration = 0;
+  long steps = 0;
 };
 
 /// Builds the bodies, splines and controller of a resolved scene's "letters" section; the

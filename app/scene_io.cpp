@@ -926,6 +926,8 @@ template <int D> LoadedScene<D> build_scene(const json& j, const std::string& fi
   m.rayleigh_mass = mat["rayleigh_mass"], m.rayleigh_stiffness = mat["rayleigh_stiffness"];
 
   read_integrator(j["integrator"], sc.spec);
+  sc.duration = j["duration"];
+  sc.steps = step_count(sc.duration, sc.spec.dt, file, "/duration");
 
   // The body: a mesh, or the snakes of a letters scene (which also bring their splines).
   Eigen::Matrix<double, D, Eigen::Dynamic> body_axis;
@@ -937,9 +939,24 @@ template <int D> LoadedScene<D> build_scene(const json& j, const std::string& fi
         throw SceneError(file, "/splines", "a letters scene generates its splines; leave them out");
       // The letters' controller runs each snake alone once or twice before the run (to find the
       // heading that brings its letter out upright): with the scene's integrator and friction.
+      // Pins, loads, bones and gravity would not turn with a snake: the calibration refuses them.
+      if (j["letters"]["calibrate"].get<bool>()) {
+        const bool gravity = j.contains("gravity") && vec<D>(j["gravity"]).squaredNorm() > 0;
+        for (const char* key : {"pins", "loads", "bones"})
+          if (!j[key].empty())
+            throw SceneError(file, std::string("/") + key,
+                             "the letters' upright calibration (/letters/calibrate) runs each "
+                             "snake alone and turned; give the scene no " +
+                                 std::string(key) + ", or set /letters/calibrate to false");
+        if (gravity)
+          throw SceneError(file, "/gravity",
+                           "the letters' upright calibration (/letters/calibrate) needs a ground "
+                           "that is the same in every direction; leave gravity out (friction has "
+                           "its own /friction/gravity), or set /letters/calibrate to false");
+      }
       LettersSolo solo;
       solo.spec = sc.spec;
-      solo.duration = j["duration"];
+      solo.steps = sc.steps;
       if (j.contains("friction") && !j["friction"].is_null()) {
         solo.friction = friction_options<2>(j["friction"], 0, file); // axis: per snake
       }
@@ -1029,8 +1046,6 @@ template <int D> LoadedScene<D> build_scene(const json& j, const std::string& fi
       throw SceneError(file, "/rigid", "the Box2D rigid world is 2D (dimension 2)");
     }
   }
-  sc.duration = j["duration"];
-  sc.steps = step_count(sc.duration, sc.spec.dt, file, "/duration");
   if (present(j, "control")) {
     if constexpr (D == 3) {
       read_control(j["control"], sc, file);

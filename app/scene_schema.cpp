@@ -441,7 +441,9 @@ Schema make_letters(const Schema& transfer, const Schema& snake) {
        num("steer_gain", 0.3, "1/rad", 0, 10,
            "crawl: extra contraction per radian of heading error"),
        num("max_steer", 0.1, "", 0, 1, "crawl: the steering contraction at most"),
-       positive("arrive", 0.1, "m", "distance to the place at which a snake starts curling"),
+       positive("arrive", 0.1, "m",
+                "a snake has arrived when its centre is this far before its place along its "
+                "approach line (it then crawls on to curl_phase and curls)"),
        num("curl_phase", 0.0, "periods", 0, 1,
            "an arrived snake crawls on to this phase of the wave (f t mod 1), then curls", false,
            true),

@@ -508,7 +508,7 @@ Plan make_plan(const SceneDef& d, const Settings& def, double radius_m, const Sw
     s.integrator = "bdf2";
     s.dt = dt;
     s.newton = n;
-    add("bdf2 newton iterations", kBdf2, s);
+    add("bdf2 dt, N=" + std::to_string(n), kBdf2, s);
   }
   if (w.models) {
     Settings s = def;
@@ -835,6 +835,8 @@ json run_scene(const bench::Options& opt, const SceneDef& d, const Sweep& w,
             "temporal error (against the same mesh at a tiny dt), lesson mesh, one Newton step");
   add_order("dt, BDF2", "bdf2 dt", "/settings/dt", "/temporal_error",
             "temporal error (against the same mesh at a tiny dt), lesson mesh and Newton steps");
+  add_order("dt, BDF2, 2 Newton steps", "bdf2 dt, N=2", "/settings/dt", "/temporal_error",
+            "temporal error (against the same mesh at a tiny dt), lesson mesh, 2 Newton steps");
   add_order("dt, symplectic Euler", "symplectic dt", "/settings/dt", "/temporal_error",
             "temporal error (against the same mesh at a tiny dt), stable steps only");
   add_order("h, at the reference's dt", "mesh (reference dt and tolerances)", "/h_m", "/error",
@@ -935,12 +937,13 @@ json run_scene(const bench::Options& opt, const SceneDef& d, const Sweep& w,
     // slopes 1 and 2 for the eye (through each first-order and second-order series' largest dt).
     struct Kind {
       const char *series, *name;
-      Group group;
+      unsigned colour;
       int order;
     };
-    const Kind kinds[] = {{"dt", "implicit Euler", kDtMesh, 1},
-                          {"bdf2 dt", "BDF2", kBdf2, 2},
-                          {"symplectic dt", "symplectic Euler", kSymplectic, 1}};
+    const Kind kinds[] = {{"dt", "implicit Euler", kGroupColours[kDtMesh], 1},
+                          {"bdf2 dt", "BDF2", kGroupColours[kBdf2], 2},
+                          {"bdf2 dt, N=2", "BDF2, 2 Newton steps", 0xCC79A7, 2},
+                          {"symplectic dt", "symplectic Euler", kGroupColours[kSymplectic], 1}};
     std::vector<render::Line> lines, guides;
     for (const Kind& k : kinds) {
       auto it = std::find_if(plan.series.begin(), plan.series.end(),
@@ -956,7 +959,7 @@ json run_scene(const bench::Options& opt, const SceneDef& d, const Sweep& w,
       std::sort(pts.begin(), pts.end());
       render::Line l;
       l.label = k.name;
-      l.colour = kGroupColours[k.group];
+      l.colour = k.colour;
       l.markers = true;
       for (auto [dt, e] : pts) l.x.push_back(dt), l.y.push_back(e);
       lines.push_back(l);
@@ -973,13 +976,14 @@ json run_scene(const bench::Options& opt, const SceneDef& d, const Sweep& w,
     if (!lines.empty()) {
       lines.insert(lines.begin(), guides.begin(), guides.end());
       render::ChartOptions co;
-      co.title = d.title + ": time error against dt (lesson mesh; RMS, t = " + times_s + " s)";
+      co.title = d.title + ": time error against dt (lesson mesh)";
       co.x_label = "dt [s]";
-      co.y_label = "RMS displacement error vs tiny dt / body size";
+      co.y_label = "RMS time error / body size";
+      co.log_x = co.log_y = true;
       co.width = 1000;
       co.height = 700;
       const std::string path = opt.out_dir + "/accuracy/" + d.name + "_order_dt.png";
-      render::render_loglog(lines, co, path);
+      render::render_chart(lines, co, path); // (markers on the measured lines only)
       charts_out.push_back(path);
     }
   }
@@ -1071,7 +1075,7 @@ json run_accuracy(const bench::Options& opt) {
     wb.bdf2_dts = {8e-3, 4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4};
     wb.bdf2_grid_meshes = {20, 80};
     wb.bdf2_grid_dts = {8e-3, 4e-3, 2e-3};
-    wb.bdf2_newton = {{4e-3, 2}, {2e-3, 2}};
+    wb.bdf2_newton = {{8e-3, 2}, {4e-3, 2}, {2e-3, 2}, {1e-3, 2}};
     wb.newton = {{1e-3, 2}, {1e-3, 4}, {4e-3, 1}, {4e-3, 2}, {4e-3, 4}};
     wb.transfers = {
         {"barycentric", 1.0}, {"average", 1.0}, {"consistent", 0.5}, {"consistent", 2.0}};
@@ -1095,7 +1099,7 @@ json run_accuracy(const bench::Options& opt) {
     ws.bdf2_grid_dts = {8e-3, 4e-3, 2e-3};
     // With one Newton step of the warped tangent BDF2 is only first order on the turning snake
     // (the step's linearisation error is O(dt^2) a step); converged steps restore order 2.
-    ws.bdf2_newton = {{8e-3, 2}, {8e-3, 4}, {4e-3, 2}, {4e-3, 4}, {2e-3, 2}, {2e-3, 4}};
+    ws.bdf2_newton = {{8e-3, 2}, {8e-3, 4}, {4e-3, 2}, {4e-3, 4}, {2e-3, 2}, {1e-3, 2}};
     ws.newton = {{1e-3, 2}, {1e-3, 4}, {4e-3, 1}, {4e-3, 2}, {4e-3, 4}};
     ws.transfers = {
         {"barycentric", 1.0}, {"average", 1.0}, {"consistent", 2.0 / 3.0}, {"consistent", 2.0}};

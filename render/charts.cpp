@@ -135,7 +135,12 @@ void render_chart(const std::vector<Line>& lines, const ChartOptions& o, const s
                                                         : 3);
   const int legend_rows = (n_labels + legend_cols - 1) / legend_cols;
   const double extra = 0.07 * std::max(0, legend_rows - 1);
-  plvpor(0.11, 0.97, 0.28 + extra, 0.91);
+  // A log axis that holds fewer than three powers of ten would show one or two "10^k" labels
+  // (perf3d's 2,000..50,000 tets showed only 10^4): it is labelled at 1, 2 and 5 times the
+  // powers of ten instead, in plain numbers (on y, wider than "10^k": more room on the left).
+  auto decades = [](const Range& r) { return std::floor(r.hi) - std::ceil(r.lo) + 1; };
+  const bool short_x = o.log_x && decades(rx) < 3, short_y = o.log_y && decades(ry) < 3;
+  plvpor(short_y ? 0.14 : 0.11, 0.97, 0.28 + extra, 0.91);
   plwind(rx.lo, rx.hi, ry.lo, ry.hi);
   const std::string xl = std::string("g") + (o.log_x ? "l" : ""),
                     yl = std::string("g") + (o.log_y ? "l" : "");
@@ -146,11 +151,6 @@ void render_chart(const std::vector<Line>& lines, const ChartOptions& o, const s
   plbox(xl.c_str(), 0, 0, yl.c_str(), 0, 0); // grid
   plcol0(1);
   plwidth(1.2 * scale);
-  // A log axis that holds fewer than three powers of ten would show one or two "10^k" labels
-  // (perf3d's 2,000..50,000 tets showed only 10^4): it is labelled at 1, 2 and 5 times the
-  // powers of ten instead, in plain numbers.
-  auto decades = [](const Range& r) { return std::floor(r.hi) - std::ceil(r.lo) + 1; };
-  const bool short_x = o.log_x && decades(rx) < 3, short_y = o.log_y && decades(ry) < 3;
   const std::string xa = std::string("bcst") + (short_x ? "" : "n") + (o.log_x ? "l" : ""),
                     ya = std::string("bcst") + (short_y ? "" : "nv") + (o.log_y ? "l" : "");
   plbox(xa.c_str(), 0, 0, ya.c_str(), 0, 0);
@@ -171,8 +171,9 @@ void render_chart(const std::vector<Line>& lines, const ChartOptions& o, const s
   if (short_y) short_labels(ry.lo, ry.hi, "lv", 0.8, 1.0);
   plschr(0, 1.05 * scale);
   pllab(scaled_label(o.x_label, ex).c_str(), "", o.title.c_str());
-  // Log axes' labels (10^k) are narrower than a linear axis's numbers: the label comes closer.
-  plmtex("l", o.log_y ? 4.6 : 5.2, 0.5, 0.5, scaled_label(o.y_label, ey).c_str());
+  // Log axes' labels (10^k) are narrower than a linear axis's numbers: the label comes closer;
+  // a short log axis's plain numbers (0.0002, 5e-05) are wider than both.
+  plmtex("l", short_y ? 5.4 : o.log_y ? 4.6 : 5.2, 0.5, 0.5, scaled_label(o.y_label, ey).c_str());
   plschr(0, 0.95 * scale);
   const PLINT marks[] = {4000}, gaps[] = {2500}; // dashes [micrometres]
   const PLINT dots[] = {1000}, dot_gaps[] = {1000};

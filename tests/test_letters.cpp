@@ -179,6 +179,63 @@ TEST_CASE("the upright calibration: one correction turns a solo letter upright (
   CHECK(std::abs(std::remainder(t_curl - 0.25, 1.0)) < 0.004 + 1e-9);
 }
 
+TEST_CASE("the upright calibration says so when a solo snake never curls, and one Scene runs "
+          "twice alike") {
+  json j = one_snake();
+  json& sn = j["letters"]["snakes"][0];
+  sn.erase("start"), sn.erase("heading");
+  sn["approach"] = 0.1;
+  j["duration"] = 2.5;
+  auto run = [](const Scene<2>& sc) {
+    Simulation<2> sim = make_simulation(sc, kFile);
+    for (long i = 0; i < sc.steps; ++i) {
+      sc.control(sim);
+      sim.step();
+    }
+    return sc.report(sim);
+  };
+  {
+    // The scene's control and report keep state per run: a second run of the same Scene (the
+    // studio and sweeps re-run scenes) starts afresh and reports the same.
+    json k = j;
+    resolve(k, kFile);
+    const Scene<2> sc = build_scene<2>(k, kFile);
+    CHECK(run(sc) == run(sc));
+  }
+  {
+    // 0.3 s is too short to crawl 1 m: the solo run measures no letter, so the heading stays
+    // the static pose's and the report warns.
+    json k = j;
+    k["letters"]["snakes"][0]["approach"] = 1.0;
+    k["duration"] = 0.3;
+    resolve(k, kFile);
+    const Scene<2> sc = build_scene<2>(k, kFile);
+    const json rep = json::parse(run(sc));
+    const json& cal = rep["snakes"][0]["upright_calibration"];
+    CHECK(cal["solo_tilts_deg"].empty());
+    CHECK(cal["converged"] == false);
+    CHECK(cal["heading_deg"].get<double>() ==
+          doctest::Approx(rep["snakes"][0]["pose_controller"]["upright_heading_deg"].get<double>())
+              .epsilon(1e-12));
+    REQUIRE(rep["warnings"].size() >= 1);
+    const std::string w = rep["warnings"][0];
+    CHECK(w.find("letters: the upright calibration of snake C left its heading at ") == 0);
+    CHECK(w.find(" degrees: alone, it had not curled by the end of the run (reach the place "
+                 "sooner, or lower /letters/max_crawl)") != std::string::npos);
+  }
+  {
+    // Gravity or pins would not turn with the snake: the calibration refuses them.
+    json k = j;
+    k["gravity"] = json::array({0.0, -9.81});
+    CHECK(error_of(k) ==
+          kFile + ": /gravity: the letters' upright calibration (/letters/calibrate) needs a "
+                  "ground that is the same in every direction; leave gravity out (friction has "
+                  "its own /friction/gravity), or set /letters/calibrate to false");
+    k["letters"]["calibrate"] = false;
+    CHECK(error_of(k) == "");
+  }
+}
+
 TEST_CASE("letters scenes reject bad input with the file, the pointer and what is allowed") {
   {
     json j = one_snake();
