@@ -79,8 +79,12 @@ struct SolveTally {
   double capped_residual = 0; // ... of the solves stopped at their cap
   double floor_residual = 0;  // ... of the solves stopped at their floor
   double floor = 0;           // the largest relative round-off floor
+  int max_load_steps = 1;     // static: the most load increments a solve needed
+  long discarded = 0;         // static: Newton steps of automatic load stepping's failed tries
   template <class Status> void add(const Status& ls) {
     ++steps;
+    max_load_steps = std::max(max_load_steps, ls.load_steps);
+    discarded += ls.discarded_iterations;
     if (!ls.converged) ++not_converged, capped_residual = std::max(capped_residual, ls.residual);
     if (ls.converged && ls.at_floor)
       ++at_floor, floor_residual = std::max(floor_residual, ls.residual);
@@ -362,7 +366,11 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
   stage_ms["rest"] = std::max(0.0, wall - accounted - control_s - renderer.loop_seconds()) * per;
   report["stage_ms"] = stage_ms;
   report["solver"] = solver_report(sim);
-  if (statics.steps > 0) report["solver"]["static"] = statics.to_json(scene.spec.newton_tolerance);
+  if (statics.steps > 0) {
+    report["solver"]["static"] = statics.to_json(scene.spec.newton_tolerance);
+    report["solver"]["static"]["max_load_steps"] = statics.max_load_steps;
+    report["solver"]["static"]["discarded_newton_iterations"] = statics.discarded;
+  }
   if (newton) report["solver"]["newton"] = newtons.to_json(scene.spec.newton_tolerance);
   json skipped = json::array();
   for (auto& [what, why] : sim.skipped()) skipped.push_back({{"stage", what}, {"why", why}});
@@ -402,7 +410,11 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
                        " Newton iterations (integrator/static_iterations) before converging "
                        "(relative residual up to " +
                        short_number(statics.capped_residual) +
-                       ", integrator/newton_tolerance = " + short_number(tol) + ")");
+                       ", integrator/newton_tolerance = " + short_number(tol) + ")" +
+                       (statics.max_load_steps > 1
+                            ? ", the last try in " + std::to_string(statics.max_load_steps) +
+                                  " load increments (integrator/load_steps)"
+                            : ""));
   if (statics.at_floor > 0)
     warnings.push_back(
         statics.floor_warning(std::to_string(statics.at_floor) + " static step(s)", tol));

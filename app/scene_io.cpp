@@ -875,6 +875,7 @@ template <int D> void read_integrator(const json& in, SimulationSpec<D>& spec) {
   spec.newton_iterations = in["newton_iterations"];
   spec.newton_tolerance = in["newton_tolerance"];
   spec.static_iterations = in["static_iterations"];
+  spec.load_steps = in["load_steps"];
   if (in.contains("tangent") && !in["tangent"].is_null())
     spec.tangent = in["tangent"] == "exact" ? Tangent::Exact : Tangent::Warped;
   spec.threads = in["threads"];

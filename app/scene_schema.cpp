@@ -301,6 +301,10 @@ Schema make_integrator() {
        integer("newton_iterations", 1, 1, 100, "implicit Euler and BDF2: Newton steps per step"),
        num("newton_tolerance", 1e-8, "", 0, 1, "relative residual that ends Newton early", true),
        integer("static_iterations", 50, 1, 1000, "static: Newton steps at most"),
+       integer("load_steps", 0, 0, 1000,
+               "static: apply loads and gravity in this many equal increments, each solved from "
+               "the last; 0 = automatic (all at once, and where that does not converge, again "
+               "in 2, 4, then 8)"),
        choice(
            "tangent", nullptr, {"warped", "exact"},
            "co-rotational stiffness in the matrix: warped R K R^T, or the energy's exact "

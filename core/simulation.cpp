@@ -1024,13 +1024,11 @@ template <int D> void Simulation<D>::step_static() {
     if (matrix) assemble_rest(x, mu, 1.0, 0.0, true, 1.0, 0.0);
     return r.norm();
   };
-  double rn = residual(x_, b_, false), ref = 0;
   // The line search's merit: the potential energy where the residual is its gradient (no force
   // fields or bones, every spline with W = B), otherwise the residual norm. Energy is what a
   // Newton step with a positive definite matrix is sure to decrease; the residual norm is not.
   bool by_energy = fields_.empty() && !skeleton_;
   for (const auto& sp : splines_) by_energy = by_energy && sp.binding.same_operator;
-  double scale = 0, pi = by_energy ? potential(x_, &scale) : 0;
   // The exact tangent: the true Hessian first (Newton converges quadratically where the body
   // is stable, though compressed elements have indefinite Hessians of their own); where its
   // factorisation fails (not positive definite) or its step does not descend, the Hessian
@@ -1039,70 +1037,115 @@ template <int D> void Simulation<D>::step_static() {
   // (Sparse LU factorises indefinite matrices: with it the projected Hessian is used throughout.)
   const bool exact = tangent_ == Tangent::Exact && !elastic_.is_linear() &&
                      solver_.kind() != LinearSolver::Kind::LU;
-  bool try_true = exact;
   // The residual's round-off floor: a force computed from absolute positions x carries an error
   // of about eps K_ii |x_i| per unknown (measured: the residual stagnates at 0.3-0.4 times this
   // on lesson 01's bar and lesson 08's cylinder). Known once the matrix is assembled.
-  double floor = 0;
+  double floor = 0, rn = 0, ref = 0;
+  int iterations = 0; // of the current attempt, over its load increments
   last_solve_ = {false, 0, 0};
-  for (int it = 0;; ++it) {
-    // Converged when the residual is small against the applied forces (their W^T f is current).
-    Points applied = loads_ + activation_forces();
-    if (spec_.gravity.squaredNorm() > 0) applied += gravity_force_;
-    ref = applied.norm() + 1e-12 * mesh_->mean_edge_length() * spec_.material.youngs;
-    if (skeleton_)
-      for (int b = 0; b < skeleton_->n_bones(); ++b)
-        ref += skeleton_->mass(b) * spec_.gravity.norm();
-    last_solve_.iterations = it;
-    if (rn <= std::max(spec_.newton_tolerance * ref, floor)) {
-      last_solve_.converged = true;
-      last_solve_.at_floor = rn > spec_.newton_tolerance * ref;
-      break;
-    }
-    if (it == spec_.static_iterations) break;
-    bool projected = false;
-    for (bool project : {!try_true, true}) {
-      project_ = projected = project;
-      residual(x_, b_, true);
-      floor = round_off_floor(0.0, 1.0, false);
-      if (!factorize(/*may_fail=*/!project)) continue; // not positive definite: project
-      if (project && exact) ++last_solve_.projected;
-      factor_plain_ = false;
-      du_.setZero(b_.size());
-      solver_.solve(b_, du_);
-      ++timing_.solves;
-      // A descent direction of the potential: b . du > 0 (b is minus its gradient).
-      if (!project && by_energy && !(b_.dot(du_) > 0)) continue;
-      break;
-    }
-    project_ = true;
-    enforce_limits(du_, 1.0, false);
-    ++timing_.newton_iterations;
-    // Backtracking: on the potential (Armijo) while its decrease is above its round-off, then
-    // on the residual norm.
-    const double slope = b_.dot(du_); // -dPi/ds at s = 0
-    const bool energy = by_energy && slope > 1e-10 * scale;
-    const typename Skeleton<D>::State q0 =
-        skeleton_ ? skeleton_->state() : typename Skeleton<D>::State{};
-    double s = 1.0, rt = 0, pt = pi;
-    for (int ls = 0; ls < 12; ++ls, s *= 0.5) {
-      if (skeleton_) skeleton_->set_state(q0);
-      move(du_, s, xt_);
-      rt = residual(xt_, r_, false);
-      if (energy) {
-        pt = potential(xt_, &scale);
-        if (pt <= pi - 1e-4 * s * slope || ls == 11) break;
-      } else if (rt < rn || ls == 11) {
+  // One Newton solve at the current load, from x_: true when it converged.
+  auto newton = [&]() {
+    rn = residual(x_, b_, false);
+    double scale = 0, pi = by_energy ? potential(x_, &scale) : 0;
+    bool try_true = exact;
+    floor = 0;
+    for (int it = 0;; ++it) {
+      // Converged when the residual is small against the applied forces (their W^T f is
+      // current).
+      Points applied = loads_ + activation_forces();
+      if (spec_.gravity.squaredNorm() > 0) applied += gravity_force_;
+      ref = applied.norm() + 1e-12 * mesh_->mean_edge_length() * spec_.material.youngs;
+      if (skeleton_)
+        for (int b = 0; b < skeleton_->n_bones(); ++b)
+          ref += skeleton_->mass(b) * spec_.gravity.norm();
+      last_solve_.iterations = iterations + it;
+      if (rn <= std::max(spec_.newton_tolerance * ref, floor)) {
+        iterations += it;
+        last_solve_.at_floor = rn > spec_.newton_tolerance * ref;
+        return true;
+      }
+      if (it == spec_.static_iterations) {
+        iterations += it;
+        return false;
+      }
+      bool projected = false;
+      for (bool project : {!try_true, true}) {
+        project_ = projected = project;
+        residual(x_, b_, true);
+        floor = round_off_floor(0.0, 1.0, false);
+        if (!factorize(/*may_fail=*/!project)) continue; // not positive definite: project
+        if (project && exact) ++last_solve_.projected;
+        factor_plain_ = false;
+        du_.setZero(b_.size());
+        solver_.solve(b_, du_);
+        ++timing_.solves;
+        // A descent direction of the potential: b . du > 0 (b is minus its gradient).
+        if (!project && by_energy && !(b_.dot(du_) > 0)) continue;
         break;
       }
+      project_ = true;
+      enforce_limits(du_, 1.0, false);
+      ++timing_.newton_iterations;
+      // Backtracking: on the potential (Armijo) while its decrease is above its round-off, then
+      // on the residual norm.
+      const double slope = b_.dot(du_); // -dPi/ds at s = 0
+      const bool energy = by_energy && slope > 1e-10 * scale;
+      const typename Skeleton<D>::State q0 =
+          skeleton_ ? skeleton_->state() : typename Skeleton<D>::State{};
+      double s = 1.0, rt = 0, pt = pi;
+      for (int ls = 0; ls < 12; ++ls, s *= 0.5) {
+        if (skeleton_) skeleton_->set_state(q0);
+        move(du_, s, xt_);
+        rt = residual(xt_, r_, false);
+        if (energy) {
+          pt = potential(xt_, &scale);
+          if (pt <= pi - 1e-4 * s * slope || ls == 11) break;
+        } else if (rt < rn || ls == 11) {
+          break;
+        }
+      }
+      if (by_energy && !energy) pt = potential(xt_, &scale);
+      try_true = exact && (!projected || s == 1.0);
+      x_ = xt_;
+      b_ = r_;
+      rn = rt;
+      pi = pt;
     }
-    if (by_energy && !energy) pt = potential(xt_, &scale);
-    try_true = exact && (!projected || s == 1.0);
-    x_ = xt_;
-    b_ = r_;
-    rn = rt;
-    pi = pt;
+  };
+  // Load stepping (SimulationSpec::load_steps): the loads and gravity scaled by k / n, k = 1..n,
+  // each increment solved from the last one's equilibrium; automatic (0): n = 1, and where that
+  // does not converge, again from the start with n = 2, 4, 8.
+  const Points loads_full = loads_, gravity_full = gravity_force_;
+  const Vec g_full = spec_.gravity;
+  // Only the first step starts away from its loads (they are constant in time): a later static
+  // step starts at the last one's equilibrium under the same loads, with nothing to step.
+  const bool external = steps_ == 0 && (loads_full.squaredNorm() > 0 || g_full.squaredNorm() > 0);
+  auto set_load = [&](double lambda) {
+    loads_ = lambda * loads_full;
+    gravity_force_ = lambda * gravity_full;
+    spec_.gravity = lambda * g_full;
+  };
+  const Points x_start = x_;
+  const typename Skeleton<D>::State q_start =
+      skeleton_ ? skeleton_->state() : typename Skeleton<D>::State{};
+  int n = external && spec_.load_steps > 0 ? spec_.load_steps : 1;
+  for (;;) {
+    bool ok = true;
+    for (int k = 1; k <= n && ok; ++k) {
+      if (n > 1) set_load(double(k) / n);
+      ok = newton();
+    }
+    last_solve_.converged = ok;
+    if (ok || !external || spec_.load_steps > 0 || n >= 8) break;
+    last_solve_.discarded_iterations += iterations;
+    iterations = 0;
+    last_solve_.projected = 0;
+    x_ = x_start;
+    if (skeleton_) skeleton_->set_state(q_start);
+    n *= 2;
   }
+  if (n > 1) set_load(1.0);
+  last_solve_.load_steps = n;
   last_solve_.residual = rn / ref;
   last_solve_.floor = floor / ref;
   v_.setZero();

@@ -91,6 +91,13 @@ template <int D> struct SimulationSpec {
   /// one force evaluation per trial (and one more per step); off: the plain steps.
   bool newton_line_search = false;
   int static_iterations = 50; ///< static: Newton steps at most per solve
+  /// Static: load stepping. The first static step applies the external loads and gravity in n
+  /// equal increments, each solved from the last one's equilibrium (n Newton solves of up to
+  /// static_iterations steps each). 0, automatic: the full load at once, and where that does
+  /// not converge, again from the start in 2, 4 and then 8 increments, until one converges.
+  /// Without loads and gravity there is nothing to step, and later steps start at their
+  /// loads' equilibrium.
+  int load_steps = 0;
   /// The co-rotational stiffness in the matrix of implicit and static solves (core/
   /// elasticity.hpp): unset, exact for static solves (Newton converges quadratically) and
   /// warped for implicit steps (cheaper per step; one Newton step rarely needs more). With
@@ -277,6 +284,11 @@ public:
     /// Static solves with the exact tangent: Newton steps that used the per-element projected
     /// Hessian because the true one was not positive definite or did not descend.
     int projected = 0;
+    /// Static solves: the load increments of the solve that counted (1: the full load at once),
+    /// and the Newton steps of the attempts before it that did not converge (automatic load
+    /// stepping).
+    int load_steps = 1;
+    int discarded_iterations = 0;
   };
   const SolveStatus& last_solve() const { return last_solve_; }
   /// (stage or work, reason) pairs for what this scene does not need.

@@ -802,6 +802,7 @@ StaticSolve<D> static_solve(std::shared_ptr<const Mesh<D>> mesh, SimulationSpec<
   spec.tangent = tangent;
   spec.static_iterations = cap;
   spec.newton_tolerance = 1e-10;
+  spec.load_steps = 1; // plain Newton at the full load (a capped run is a residual history)
   Simulation<D> sim(mesh, spec);
   sim.step();
   return {sim.last_solve(), sim.x()};
@@ -868,6 +869,61 @@ TEST_CASE("static solves with the exact co-rotational tangent converge quadratic
     const SimulationSpec<3> spec = soft_cantilever(mesh);
     check_exact_tangent<3>("soft 3D cantilever under gravity, 864 tets", mesh, spec, 20);
   }
+}
+
+TEST_CASE("automatic load stepping: a static solve that does not converge at full load is "
+          "solved again in increments, to the same equilibrium as fixed increments") {
+  // The 864-tet cantilever, neo-Hookean and 100 times softer (E = 1e3 Pa: under its own
+  // weight it stretches to several times its length): from rest, Newton at the full load does
+  // not converge within 50 steps; from half of it, it does.
+  std::shared_ptr<const Mesh<3>> mesh;
+  SimulationSpec<3> spec = soft_cantilever(mesh);
+  spec.static_iterations = 50;
+  spec.newton_tolerance = 1e-10;
+  spec.material.model = ElasticModel::NeoHookean;
+  spec.material.youngs = 1e3;
+  auto solve = [&](int load_steps) {
+    SimulationSpec<3> s = spec;
+    s.load_steps = load_steps;
+    Simulation<3> sim(mesh, s);
+    sim.step();
+    return StaticSolve<3>{sim.last_solve(), sim.x()};
+  };
+  const StaticSolve<3> once = solve(1), automatic = solve(0), four = solve(4);
+  MESSAGE("full load: converged ", once.status.converged, " after ", once.status.iterations,
+          " steps; automatic: ", automatic.status.load_steps, " increments, ",
+          automatic.status.iterations, " steps (", automatic.status.discarded_iterations,
+          " discarded); 4 increments: ", four.status.iterations, " steps");
+  CHECK_FALSE(once.status.converged);
+  REQUIRE(automatic.status.converged);
+  REQUIRE(four.status.converged);
+  CHECK(automatic.status.load_steps > 1);
+  CHECK(automatic.status.discarded_iterations >= 50); // the failed try at the full load
+  CHECK(four.status.load_steps == 4);
+  CHECK(four.status.discarded_iterations == 0);
+  const double size = (mesh->upper() - mesh->lower()).norm();
+  CHECK((automatic.x - four.x).cwiseAbs().maxCoeff() <= 1e-7 * size);
+  // The loads are restored after stepping: a second static step, from the equilibrium and
+  // under the same loads, is at equilibrium at once (it does not step them again).
+  {
+    SimulationSpec<3> s = spec;
+    s.load_steps = 4;
+    Simulation<3> sim(mesh, s);
+    sim.step();
+    sim.step();
+    CHECK(sim.last_solve().converged);
+    CHECK(sim.last_solve().iterations <= 1);
+    CHECK(sim.last_solve().load_steps == 1);
+    CHECK((sim.x() - four.x).cwiseAbs().maxCoeff() <= 1e-7 * size);
+  }
+  // Without loads or gravity there is nothing to step: the spline-curled bar solves at once.
+  std::shared_ptr<const Mesh<2>> bar;
+  SimulationSpec<2> curl = curling_bar(bar);
+  curl.load_steps = 4;
+  Simulation<2> sim(bar, curl);
+  sim.step();
+  CHECK(sim.last_solve().converged);
+  CHECK(sim.last_solve().load_steps == 1);
 }
 
 namespace {
