@@ -35,8 +35,29 @@ json one_snake() {
   return j;
 }
 
+// one_snake() without heading and start, 0.1 m before its place: the scene calibrates its
+// heading; 2.5 s to crawl, curl and settle.
+json calibrated_snake() {
+  json j = one_snake();
+  json& sn = j["letters"]["snakes"][0];
+  sn.erase("start"), sn.erase("heading");
+  sn["approach"] = 0.1;
+  j["duration"] = 2.5;
+  return j;
+}
+
 // The scene as a file next to the glyphs (the glyph path is relative to the scene file).
 const std::string kFile = kLesson + "test-one-snake.json";
+
+// Runs a scene (its controller every step) to its end; returns the letters report.
+std::string run_scene(const Scene<2>& sc) {
+  Simulation<2> sim = make_simulation(sc, kFile);
+  for (long i = 0; i < sc.steps; ++i) {
+    sc.control(sim);
+    sim.step();
+  }
+  return sc.report(sim);
+}
 
 std::string error_of(json j) {
   try {
@@ -131,23 +152,12 @@ TEST_CASE("a snake crawls towards its place, then curls into its letter") {
 
 TEST_CASE("the upright calibration: one correction turns a solo letter upright (the ground is the "
           "same in every direction), and the scene's run of a lone snake is its solo run") {
-  // One coarse C snake with neither heading nor start: the scene calibrates its heading.
-  json j = one_snake();
-  json& sn = j["letters"]["snakes"][0];
-  sn.erase("start"), sn.erase("heading");
-  sn["approach"] = 0.1;
+  json j = calibrated_snake();
   j["letters"]["curl_phase"] = 0.25;
-  j["duration"] = 2.5;
   auto run = [&](const json& scene) {
     json k = scene;
     resolve(k, kFile);
-    const Scene<2> sc = build_scene<2>(k, kFile);
-    Simulation<2> sim = make_simulation(sc, kFile);
-    for (long i = 0; i < sc.steps; ++i) {
-      sc.control(sim);
-      sim.step();
-    }
-    return json::parse(sc.report(sim))["snakes"][0];
+    return json::parse(run_scene(build_scene<2>(k, kFile)))["snakes"][0];
   };
   const json s = run(j);
   INFO(s.dump());
@@ -181,26 +191,14 @@ TEST_CASE("the upright calibration: one correction turns a solo letter upright (
 
 TEST_CASE("the upright calibration says so when a solo snake never curls, and one Scene runs "
           "twice alike") {
-  json j = one_snake();
-  json& sn = j["letters"]["snakes"][0];
-  sn.erase("start"), sn.erase("heading");
-  sn["approach"] = 0.1;
-  j["duration"] = 2.5;
-  auto run = [](const Scene<2>& sc) {
-    Simulation<2> sim = make_simulation(sc, kFile);
-    for (long i = 0; i < sc.steps; ++i) {
-      sc.control(sim);
-      sim.step();
-    }
-    return sc.report(sim);
-  };
+  const json j = calibrated_snake();
   {
     // The scene's control and report keep state per run: a second run of the same Scene (the
     // studio and sweeps re-run scenes) starts afresh and reports the same.
     json k = j;
     resolve(k, kFile);
     const Scene<2> sc = build_scene<2>(k, kFile);
-    CHECK(run(sc) == run(sc));
+    CHECK(run_scene(sc) == run_scene(sc));
   }
   {
     // 0.3 s is too short to crawl 1 m: the solo run measures no letter, so the heading stays
@@ -210,7 +208,7 @@ TEST_CASE("the upright calibration says so when a solo snake never curls, and on
     k["duration"] = 0.3;
     resolve(k, kFile);
     const Scene<2> sc = build_scene<2>(k, kFile);
-    const json rep = json::parse(run(sc));
+    const json rep = json::parse(run_scene(sc));
     const json& cal = rep["snakes"][0]["upright_calibration"];
     CHECK(cal["solo_tilts_deg"].empty());
     CHECK(cal["converged"] == false);
