@@ -80,12 +80,15 @@ struct SolveTally {
   double floor_residual = 0;  // ... of the solves stopped at their floor
   double floor = 0;           // the largest relative round-off floor
   int max_load_steps = 1;     // static: the most load increments a solve needed
+  int capped_load_steps = 1;  // ... of the solves that did not converge
   long discarded = 0;         // static: Newton steps of automatic load stepping's failed tries
   template <class Status> void add(const Status& ls) {
     ++steps;
     max_load_steps = std::max(max_load_steps, ls.load_steps);
     discarded += ls.discarded_iterations;
-    if (!ls.converged) ++not_converged, capped_residual = std::max(capped_residual, ls.residual);
+    if (!ls.converged)
+      ++not_converged, capped_residual = std::max(capped_residual, ls.residual),
+                       capped_load_steps = std::max(capped_load_steps, ls.load_steps);
     if (ls.converged && ls.at_floor)
       ++at_floor, floor_residual = std::max(floor_residual, ls.residual);
     residual = std::max(residual, ls.residual);
@@ -136,8 +139,9 @@ template <int D> json metrics(const Simulation<D>& sim) {
   m["elastic_energy"] = sim.elastic_energy();
   m["spline_energy"] = sim.spline_energy();
   // Kinetic + elastic + spline energy + the mesh's potential in gravity, -sum m_j g . (x_j - X_j):
-  // conserved by the exact flow of a scene without damping, friction, loads or bones (lesson 11
-  // measures what the integrators lose of it). Loads and bones' own masses are not in it.
+  // conserved by the exact flow of a scene without damping (Rayleigh or the splines'), friction,
+  // loads or bones, at constant activation (lesson 11 measures what the integrators lose of it).
+  // Loads, bones' gravity and the force fields' energy are not in it.
   double gravity_potential = 0;
   if (sim.spec().gravity.squaredNorm() > 0)
     gravity_potential = -(sim.spec().gravity.transpose() *
@@ -411,9 +415,10 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
                        "(relative residual up to " +
                        short_number(statics.capped_residual) +
                        ", integrator/newton_tolerance = " + short_number(tol) + ")" +
-                       (statics.max_load_steps > 1
-                            ? ", the last try in " + std::to_string(statics.max_load_steps) +
-                                  " load increments (integrator/load_steps)"
+                       (statics.capped_load_steps > 1
+                            ? ", in " + std::to_string(statics.capped_load_steps) +
+                                  " load increments of up to that many each "
+                                  "(integrator/load_steps)"
                             : ""));
   if (statics.at_floor > 0)
     warnings.push_back(

@@ -304,7 +304,7 @@ Schema make_integrator() {
        integer("load_steps", 0, 0, 1000,
                "static: apply loads and gravity in this many equal increments, each solved from "
                "the last; 0 = automatic (all at once, and where that does not converge, again "
-               "in 2, 4, then 8)"),
+               "in 2, 4, then 8, within 4 x static_iterations Newton steps in all)"),
        choice(
            "tangent", nullptr, {"warped", "exact"},
            "co-rotational stiffness in the matrix: warped R K R^T, or the energy's exact "

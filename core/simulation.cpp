@@ -6,6 +6,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <sstream>
 #include <unordered_map>
@@ -1043,8 +1044,10 @@ template <int D> void Simulation<D>::step_static() {
   double floor = 0, rn = 0, ref = 0;
   int iterations = 0; // of the current attempt, over its load increments
   last_solve_ = {false, 0, 0};
-  // One Newton solve at the current load, from x_: true when it converged.
-  auto newton = [&]() {
+  // One Newton solve at the current load, from x_, of at most `cap` steps: true when it
+  // converged.
+  auto newton = [&](int cap) {
+    last_solve_.at_floor = false;
     rn = residual(x_, b_, false);
     double scale = 0, pi = by_energy ? potential(x_, &scale) : 0;
     bool try_true = exact;
@@ -1064,7 +1067,7 @@ template <int D> void Simulation<D>::step_static() {
         last_solve_.at_floor = rn > spec_.newton_tolerance * ref;
         return true;
       }
-      if (it == spec_.static_iterations) {
+      if (it >= cap) {
         iterations += it;
         return false;
       }
@@ -1113,30 +1116,46 @@ template <int D> void Simulation<D>::step_static() {
     }
   };
   // Load stepping (SimulationSpec::load_steps): the loads and gravity scaled by k / n, k = 1..n,
-  // each increment solved from the last one's equilibrium; automatic (0): n = 1, and where that
-  // does not converge, again from the start with n = 2, 4, 8.
+  // each increment solved from the last one's state (an increment that does not converge hands
+  // on where it got; the solve counts as converged when the last, full one does). Automatic
+  // (0): n = 1, and where that does not converge or fails numerically, again from the start
+  // with n = 2, 4, 8, all tries together within 4 x static_iterations Newton steps.
   const Points loads_full = loads_, gravity_full = gravity_force_;
   const Vec g_full = spec_.gravity;
   // Only the first step starts away from its loads (they are constant in time): a later static
-  // step starts at the last one's equilibrium under the same loads, with nothing to step.
+  // step starts at the last one's state under the same loads, with nothing to step.
   const bool external = steps_ == 0 && (loads_full.squaredNorm() > 0 || g_full.squaredNorm() > 0);
+  const bool automatic = external && spec_.load_steps == 0;
   auto set_load = [&](double lambda) {
     loads_ = lambda * loads_full;
     gravity_force_ = lambda * gravity_full;
     spec_.gravity = lambda * g_full;
   };
+  // The full loads come back on every way out, an exception's included.
+  struct Restore {
+    std::function<void()> f;
+    ~Restore() { f(); }
+  } restore_loads{[&] { set_load(1.0); }};
   const Points x_start = x_;
   const typename Skeleton<D>::State q_start =
       skeleton_ ? skeleton_->state() : typename Skeleton<D>::State{};
   int n = external && spec_.load_steps > 0 ? spec_.load_steps : 1;
+  int budget = 4 * spec_.static_iterations; // automatic: all tries' Newton steps together
   for (;;) {
-    bool ok = true;
-    for (int k = 1; k <= n && ok; ++k) {
-      if (n > 1) set_load(double(k) / n);
-      ok = newton();
+    bool ok = false, failed = false;
+    try {
+      for (int k = 1; k <= n; ++k) {
+        set_load(double(k) / n);
+        ok = newton(automatic ? std::min(spec_.static_iterations, budget - iterations)
+                              : spec_.static_iterations);
+      }
+    } catch (const NumericalError&) {
+      if (!automatic || n >= 8) throw;
+      failed = true; // (a matrix that does not factorise: try smaller increments)
     }
-    last_solve_.converged = ok;
-    if (ok || !external || spec_.load_steps > 0 || n >= 8) break;
+    last_solve_.converged = ok && !failed;
+    budget -= iterations;
+    if (last_solve_.converged || !automatic || n >= 8 || budget <= 0) break;
     last_solve_.discarded_iterations += iterations;
     iterations = 0;
     last_solve_.projected = 0;
@@ -1144,7 +1163,6 @@ template <int D> void Simulation<D>::step_static() {
     if (skeleton_) skeleton_->set_state(q_start);
     n *= 2;
   }
-  if (n > 1) set_load(1.0);
   last_solve_.load_steps = n;
   last_solve_.residual = rn / ref;
   last_solve_.floor = floor / ref;

@@ -92,11 +92,12 @@ template <int D> struct SimulationSpec {
   bool newton_line_search = false;
   int static_iterations = 50; ///< static: Newton steps at most per solve
   /// Static: load stepping. The first static step applies the external loads and gravity in n
-  /// equal increments, each solved from the last one's equilibrium (n Newton solves of up to
-  /// static_iterations steps each). 0, automatic: the full load at once, and where that does
-  /// not converge, again from the start in 2, 4 and then 8 increments, until one converges.
-  /// Without loads and gravity there is nothing to step, and later steps start at their
-  /// loads' equilibrium.
+  /// equal increments, each solved from the last one's state (n Newton solves of up to
+  /// static_iterations steps each; converged when the last, full one converges). 0, automatic:
+  /// the full load at once, and where that does not converge or its matrix fails to factorise,
+  /// again from the start in 2, 4 and then 8 increments, until one converges; all tries
+  /// together take at most 4 x static_iterations Newton steps. Without loads and gravity there
+  /// is nothing to step; later steps start at the first one's state under the same loads.
   int load_steps = 0;
   /// The co-rotational stiffness in the matrix of implicit and static solves (core/
   /// elasticity.hpp): unset, exact for static solves (Newton converges quadratically) and

@@ -916,6 +916,36 @@ TEST_CASE("automatic load stepping: a static solve that does not converge at ful
     CHECK(sim.last_solve().load_steps == 1);
     CHECK((sim.x() - four.x).cwiseAbs().maxCoeff() <= 1e-7 * size);
   }
+  // A stepped solve that does not converge (one Newton step an increment) still ends at the
+  // full load: the loads and gravity are the scene's again, and the residual reported is the
+  // full load's (the same as an unstepped solve from that state measures).
+  {
+    SimulationSpec<3> s = spec;
+    s.load_steps = 4;
+    s.static_iterations = 1;
+    Simulation<3> sim(mesh, s);
+    sim.step();
+    CHECK_FALSE(sim.last_solve().converged);
+    CHECK(sim.last_solve().load_steps == 4);
+    CHECK(sim.spec().gravity == spec.gravity);
+    SimulationSpec<3> again = spec;
+    again.load_steps = 1;
+    again.static_iterations = 0; // only measure the residual at the given state
+    Simulation<3> check(mesh, again);
+    check.set_state(sim.x(), sim.v());
+    check.step();
+    CHECK(check.last_solve().residual == doctest::Approx(sim.last_solve().residual).epsilon(1e-9));
+  }
+  // The automatic tries together stay within 4 x static_iterations Newton steps.
+  {
+    SimulationSpec<3> s = spec;
+    s.static_iterations = 3;
+    Simulation<3> sim(mesh, s);
+    sim.step();
+    CHECK_FALSE(sim.last_solve().converged);
+    CHECK(sim.last_solve().iterations + sim.last_solve().discarded_iterations <= 12);
+    CHECK(sim.spec().gravity == spec.gravity);
+  }
   // Without loads or gravity there is nothing to step: the spline-curled bar solves at once.
   std::shared_ptr<const Mesh<2>> bar;
   SimulationSpec<2> curl = curling_bar(bar);
