@@ -934,7 +934,7 @@ json run_scene(const bench::Options& opt, const SceneDef& d, const Sweep& w,
         "RMS displacement error / body size", d.name + "_error_vs_time.png", false);
   {
     // The order plot: each integrator's temporal error against dt on the lesson's mesh, with
-    // slopes 1 and 2 for the eye (through each first-order and second-order series' largest dt).
+    // slopes 1 and 2 for the eye (through a first-order and a second-order series' largest dt).
     struct Kind {
       const char *series, *name;
       unsigned colour;
@@ -969,9 +969,15 @@ json run_scene(const bench::Options& opt, const SceneDef& d, const Sweep& w,
       g.dotted = true;
       const auto [dt1, e1] = pts.back();
       for (auto [dt, e] : pts) g.x.push_back(dt), g.y.push_back(e1 * std::pow(dt / dt1, k.order));
-      if (std::none_of(guides.begin(), guides.end(),
-                       [&](const render::Line& o) { return o.label == g.label; }))
+      // One guide per order, through the last series of that order to be second order in
+      // fact (BDF2 with 2 Newton steps where the sweep has it: one step is first order on the
+      // snake) and through the first first-order one (implicit Euler).
+      auto same = std::find_if(guides.begin(), guides.end(),
+                               [&](const render::Line& o) { return o.label == g.label; });
+      if (same == guides.end())
         guides.push_back(g);
+      else if (k.order == 2)
+        *same = g;
     }
     if (!lines.empty()) {
       lines.insert(lines.begin(), guides.begin(), guides.end());
