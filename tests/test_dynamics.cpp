@@ -162,11 +162,12 @@ struct AngularDrift {
   bool converged = true;     ///< every step's Newton solve reached its tolerance
 };
 
-/// The free bar with its curved B = W spline under implicit Euler for `seconds`.
+/// The free bar with its curved B = W spline under implicit Euler or BDF2 for `seconds`.
 template <int D>
-AngularDrift implicit_angular_drift(double dt, int newton, double seconds, double& ref) {
+AngularDrift implicit_angular_drift(double dt, int newton, double seconds, double& ref,
+                                    Integrator integrator = Integrator::ImplicitEuler) {
   const auto mesh = free_bar<D>();
-  SimulationSpec<D> spec = free_spec<D>(Transfer::Barycentric, Integrator::ImplicitEuler);
+  SimulationSpec<D> spec = free_spec<D>(Transfer::Barycentric, integrator);
   spec.dt = dt;
   spec.newton_iterations = newton;
   spec.newton_tolerance = 1e-10;
@@ -177,13 +178,25 @@ AngularDrift implicit_angular_drift(double dt, int newton, double seconds, doubl
   AngularDrift d;
   double speed = 0;
   const int steps = int(std::lround(seconds / dt));
+  test::Points<D> x_prev, v_prev; // the state before the last (BDF2)
   for (int k = 0; k < steps; ++k) {
-    const test::Points<D> v0 = sim.v();
+    const test::Points<D> x0 = sim.x(), v0 = sim.v();
     const Eigen::VectorXd L0 = sim.angular_momentum();
     sim.step();
     if (newton > 1) d.converged = d.converged && sim.last_solve().converged;
     const Eigen::VectorXd L1 = sim.angular_momentum();
-    const typename Skeleton<D>::Ang predicted = dt * moment_sum<D>(m, sim.v(), v0);
+    // Backward Euler from (x0, v0) with weight h, or (from the second step on) BDF2: backward
+    // Euler from (x^, v^) = ((4 x0 - x_-1) / 3, (4 v0 - v_-1) / 3) with weight 2h/3, which adds
+    // (2h/3) sum m v1 x v^ to sum m x^ x v^ (the same derivation with x^, v^ for x0, v0).
+    typename Skeleton<D>::Ang predicted;
+    if (integrator == Integrator::BDF2 && k > 0) {
+      const test::Points<D> xh = (4 * x0 - x_prev) / 3, vh = (4 * v0 - v_prev) / 3;
+      predicted = moment_sum<D>(m, xh, vh) - typename Skeleton<D>::Ang(L0) +
+                  (2 * dt / 3) * moment_sum<D>(m, sim.v(), vh);
+    } else {
+      predicted = dt * moment_sum<D>(m, sim.v(), v0);
+    }
+    x_prev = x0, v_prev = v0;
     d.per_step_error = std::max(d.per_step_error, (L1 - L0 - predicted).norm());
     d.per_step = std::max(d.per_step, (L1 - L0).norm());
     speed = std::max(speed, std::sqrt(2 * sim.kinetic_energy() / total_mass(sim)));
@@ -195,8 +208,9 @@ AngularDrift implicit_angular_drift(double dt, int newton, double seconds, doubl
 
 } // namespace
 
-TEST_CASE_TEMPLATE("free body, implicit Euler: a converged step adds h sum m v1 x v0 of angular "
-                   "momentum (and a table of what each dt and Newton count adds)",
+TEST_CASE_TEMPLATE("free body, implicit Euler and BDF2: a converged step adds h sum m v1 x v0 of "
+                   "angular momentum, BDF2's its extrapolated-state analogue (and a table of what "
+                   "each dt and Newton count adds)",
                    T, D2, D3) {
   // Backward Euler M (v1 - v0) = h f(x1, v1) with x1 = x0 + h v1, and forces without torque
   // (sum x1 x f = 0: elasticity, springs transferred with B = W, no Rayleigh damping). Since
@@ -210,24 +224,27 @@ TEST_CASE_TEMPLATE("free body, implicit Euler: a converged step adds h sum m v1 
   const double seconds = 0.064;
   double ref = 0;
   std::ostringstream table;
-  table << "implicit Euler, free bar (" << D << "D), " << seconds
-        << " s from rest: dt [ms], Newton iterations, max |dL| a step, |L(end)|, |L(end)| / (m v "
-           "R) with v the largest sqrt(2 KE / m) and R the largest lever";
-  for (double dt : {2e-3, 1e-3, 5e-4})
-    for (int newton : {1, 2, 20}) {
-      CAPTURE(dt);
-      CAPTURE(newton);
-      const AngularDrift d = implicit_angular_drift<D>(dt, newton, seconds, ref);
-      table << "\n  " << dt * 1e3 << ", " << newton << ", " << d.per_step << ", " << d.final_L
-            << ", " << d.final_L / ref;
-      // Every configuration: at most 1e-4 m v R over the run (measured at most 4.0e-5, 3D at
-      // dt = 2 ms with one Newton iteration; 2.2e-5 in 2D).
-      CHECK(d.final_L <= 1e-4 * ref);
-      if (newton != 20) continue;
-      REQUIRE(d.converged);
-      // Converged: the identity holds to round-off (measured at most 0.12 of this bound).
-      CHECK(d.per_step_error <= 1e-6 * d.per_step);
-    }
+  table << "free bar (" << D << "D), " << seconds
+        << " s from rest: integrator, dt [ms], Newton iterations, max |dL| a step, |L(end)|, "
+           "|L(end)| / (m v R) with v the largest sqrt(2 KE / m) and R the largest lever";
+  for (Integrator integrator : {Integrator::ImplicitEuler, Integrator::BDF2})
+    for (double dt : {2e-3, 1e-3, 5e-4})
+      for (int newton : {1, 2, 20}) {
+        CAPTURE(dt);
+        CAPTURE(newton);
+        CAPTURE(std::string(name(integrator)));
+        const AngularDrift d = implicit_angular_drift<D>(dt, newton, seconds, ref, integrator);
+        table << "\n  " << name(integrator) << ", " << dt * 1e3 << ", " << newton << ", "
+              << d.per_step << ", " << d.final_L << ", " << d.final_L / ref;
+        // Every configuration: at most 1e-4 m v R over the run for implicit Euler (measured at
+        // most 4.0e-5, 3D at dt = 2 ms with one Newton iteration; 2.2e-5 in 2D), 2e-4 for BDF2
+        // (1.04e-4, the same case: its linearised step from the extrapolated state adds more).
+        CHECK(d.final_L <= (integrator == Integrator::BDF2 ? 2e-4 : 1e-4) * ref);
+        if (newton != 20) continue;
+        REQUIRE(d.converged);
+        // Converged: the identity holds to round-off (measured at most 0.12 of this bound).
+        CHECK(d.per_step_error <= 1e-6 * d.per_step);
+      }
   MESSAGE(table.str());
 }
 
