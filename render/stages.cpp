@@ -374,21 +374,26 @@ Legend stage_legend(const Snapshot2& s, Stage st, const FigureOptions& opt, cons
     const bool energy = has_energy(s, opt);
     const double two = std::max(std::min(bar_w, (lw - 24 * t) / 2), 200 * t);
     std::vector<Legend::Widget> w;
-    if (energy) w.push_back(energy_widget(energy_max(s, opt), 0, t, two));
-    w.push_back(alpha_widget(range, t, energy ? two : bar_w));
+    const bool alpha = !s.splines.empty(); // (a body without splines has no alpha to show)
+    if (energy) w.push_back(energy_widget(energy_max(s, opt), 0, t, alpha ? two : bar_w));
+    if (alpha) w.push_back(alpha_widget(range, t, energy ? two : bar_w));
     legend.widgets(w);
     legend.item(rect_swatch(hex(kGhostColour), 1.0, hex(0x8C8C8C), t, 3),
-                "rest shape (ghost), - - rest spline");
+                alpha ? "rest shape (ghost), - - rest spline" : "rest shape (ghost)");
     legend.item(rect_swatch(energy ? viridis(0.5) : hex(0x56B4E9), 1.0, hex(kBoundary), t),
                 std::string("deformed mesh") +
                     (energy ? ", each triangle coloured by its strain-energy density" : ""));
-    legend.text("the spline moves with the mesh (p = B x), coloured by alpha as in (b)" +
-                std::string(!energy ? ""
-                            : opt.energy_max > 0
-                                ? "; energy colours: one scale for all the panels or frames "
-                                  "drawn with this one, its top their largest density"
-                                : "; energy colours: the bar's top is this moment's largest "
-                                  "density (a figure at another time has its own scale)"));
+    const std::string energy_text =
+        !energy              ? ""
+        : opt.energy_max > 0 ? "energy colours: one scale for all the panels or frames drawn "
+                               "with this one, its top their largest density"
+                             : "energy colours: the bar's top is this moment's largest density "
+                               "(a figure at another time has its own scale)";
+    if (alpha)
+      legend.text("the spline moves with the mesh (p = B x), coloured by alpha as in (b)" +
+                  (energy ? "; " + energy_text : std::string()));
+    else if (energy)
+      legend.text(energy_text);
     break;
   }
   }

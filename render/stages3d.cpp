@@ -564,8 +564,9 @@ void Plan::build_legend(double panel_w) {
     // Two bars side by side where they fit at a readable width.
     const double two = std::max(std::min(bar_w, (lw - 24 * u) / 2), 200 * u);
     std::vector<Legend::Widget> w;
-    if (energy) w.push_back(energy_widget(emax, energy_largest(s), u, two));
-    w.push_back(alpha_widget(range, u, energy ? two : bar_w));
+    const bool alpha = !s.splines.empty(); // (a body without splines has no alpha to show)
+    if (energy) w.push_back(energy_widget(emax, energy_largest(s), u, alpha ? two : bar_w));
+    if (alpha) w.push_back(alpha_widget(range, u, energy ? two : bar_w));
     legend.widgets(w);
     if (energy && energy_largest(s) > emax)
       legend.text("energy colours: the bar ends at " +
@@ -604,8 +605,9 @@ void Plan::build_legend(double panel_w) {
               c.fill(hex(kSpline), 1.0);
             },
             "where a spline crosses the cut plane");
-      legend.item(alpha_line_swatch(range, u, true),
-                  "spline (p = B x) on and in front of the plane, coloured by alpha");
+      if (alpha)
+        legend.item(alpha_line_swatch(range, u, true),
+                    "spline (p = B x) on and in front of the plane, coloured by alpha");
       legend.text("cut plane through " +
                   vec3(opt.cut_point_set ? opt.cut_point : bounds_of(s.x).centre()) +
                   " m with normal " + vec3(opt.cut_normal.normalized()) +
@@ -617,10 +619,11 @@ void Plan::build_legend(double panel_w) {
                   "deformed body: each boundary face " + face + ", shaded" +
                       (look == Look::SeeThrough ? ", see-through"
                                                 : "; thin white lines: the surface's triangles"));
-      legend.item(alpha_line_swatch(range, u, look != Look::SeeThrough),
-                  look == Look::SeeThrough
-                      ? "spline (p = B x), moves with the mesh, coloured by alpha"
-                      : "spline (p = B x), drawn through the body, coloured by alpha");
+      if (alpha)
+        legend.item(alpha_line_swatch(range, u, look != Look::SeeThrough),
+                    look == Look::SeeThrough
+                        ? "spline (p = B x), moves with the mesh, coloured by alpha"
+                        : "spline (p = B x), drawn through the body, coloured by alpha");
     }
     bones_item();
     break;
