@@ -72,6 +72,17 @@ void arrow_scale_bar(Canvas& c, double x, double y, const ArrowScale& a, double 
   }
 }
 
+namespace {
+// A colour bar's title: centred over the bar, or from its left end where it is wider (a
+// centred title wider than a bar at the panel's edge would be cut off).
+void bar_title(Canvas& c, double x, double y, double w, const std::string& title, double size) {
+  if (c.text_width(title, size) <= w)
+    c.text(x + w / 2, y, title, size, 0.5);
+  else
+    c.text(x, y, title, size, 0.0);
+}
+} // namespace
+
 void alpha_bar(Canvas& c, double x, double y, double w, double h, double range, double u,
                double size) {
   const double s = size * u, k = size / 10;
@@ -81,10 +92,17 @@ void alpha_bar(Canvas& c, double x, double y, double w, double h, double range, 
     stops.push_back({t, alpha_colour(1 - range + 2 * range * t, range)});
   }
   c.gradient_rect(x, y, w, h, stops);
-  c.text(x, y + h + 12 * u * k, num(1 - range) + " contracting", s, 0.0);
-  c.text(x + w / 2, y + h + 12 * u * k, "1 neutral", s, 0.5);
-  c.text(x + w, y + h + 12 * u * k, "extending " + num(1 + range), s, 1.0);
-  c.text(x + w / 2, y - 4 * u * k, "segment colour: alpha", 1.05 * s, 0.5);
+  // The three labels at the ends and the middle; on a narrow bar (a small panel) the words go
+  // to the title, so that the labels never run into each other.
+  const std::string lo = num(1 - range) + " contracting", hi = "extending " + num(1 + range);
+  const double half = w / 2 - c.text_width("1 neutral", s) / 2 - 6 * u;
+  const bool words = c.text_width(lo, s) <= half && c.text_width(hi, s) <= half;
+  const double below = y + h + 12 * u * k;
+  c.text(x, below, words ? lo : num(1 - range), s, 0.0);
+  c.text(x + w / 2, below, words ? "1 neutral" : "1", s, 0.5);
+  c.text(x + w, below, words ? hi : num(1 + range), s, 1.0);
+  bar_title(c, x, y - 4 * u * k, w,
+            words ? "segment colour: alpha" : "alpha: < 1 contracting, > 1 extending", 1.05 * s);
 }
 
 void energy_bar(Canvas& c, double x, double y, double w, double h, double emax, double u,
@@ -93,7 +111,7 @@ void energy_bar(Canvas& c, double x, double y, double w, double h, double emax, 
   std::vector<std::pair<double, Rgb>> stops;
   for (int i = 0; i <= 10; ++i) stops.push_back({i / 10.0, viridis(i / 10.0)});
   c.gradient_rect(x, y, w, h, stops);
-  c.text(x + w / 2, y - 4 * u * k, "strain-energy density [J/m^3], sqrt scale", 1.05 * s, 0.5);
+  bar_title(c, x, y - 4 * u * k, w, "strain-energy density [J/m^3], sqrt scale", 1.05 * s);
   c.text(x, y + h + 12 * u * k, "0", s, 0.0);
   c.text(x + w / 4, y + h + 12 * u * k, num(emax / 16), s, 0.5);
   c.text(x + w, y + h + 12 * u * k, (largest > emax ? "≥ " : "") + num(emax), s, 1.0);
