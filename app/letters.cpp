@@ -264,7 +264,7 @@ json pose_json(const Pose& p) {
           {"static_solves", r.static_solves},
           {"newton_iterations", r.newton_iterations},
           {"rms_history_widths", h},
-          {"upright_heading_deg", p.upright_heading * 180 / std::numbers::pi},
+          {"upright_heading_deg", p.upright_heading * kDeg},
           {"seconds", p.seconds}};
 }
 
@@ -334,7 +334,7 @@ std::string report(const Simulation<2>& sim, State& st) {
                 {"upright_rms_widths", up.rms / st.width},
                 {"upright_max_widths", up.max / st.width},
                 {"rms_vs_equilibrium_widths", b.rms / st.width},
-                {"tilt_deg", tilt(pose.target, c) * 180 / std::numbers::pi},
+                {"tilt_deg", tilt(pose.target, c) * kDeg},
                 {"centreline_length", len}}},
               {"crawl",
                {{"arrived", s.arrived},

@@ -6,7 +6,6 @@
 
 #include <chrono>
 #include <cmath>
-#include <functional>
 #include <limits>
 #include <sstream>
 #include <unordered_map>
@@ -1120,50 +1119,56 @@ template <int D> void Simulation<D>::step_static() {
   // on where it got; the solve counts as converged when the last, full one does). Automatic
   // (0): n = 1, and where that does not converge or fails numerically, again from the start
   // with n = 2, 4, 8, all tries together within 4 x static_iterations Newton steps.
-  const Points loads_full = loads_, gravity_full = gravity_force_;
-  const Vec g_full = spec_.gravity;
   // Only the first step starts away from its loads (they are constant in time): a later static
   // step starts at the last one's state under the same loads, with nothing to step.
-  const bool external = steps_ == 0 && (loads_full.squaredNorm() > 0 || g_full.squaredNorm() > 0);
-  const bool automatic = external && spec_.load_steps == 0;
-  auto set_load = [&](double lambda) {
-    loads_ = lambda * loads_full;
-    gravity_force_ = lambda * gravity_full;
-    spec_.gravity = lambda * g_full;
-  };
-  // The full loads come back on every way out, an exception's included.
-  struct Restore {
-    std::function<void()> f;
-    ~Restore() { f(); }
-  } restore_loads{[&] { set_load(1.0); }};
-  const Points x_start = x_;
-  const typename Skeleton<D>::State q_start =
-      skeleton_ ? skeleton_->state() : typename Skeleton<D>::State{};
-  int n = external && spec_.load_steps > 0 ? spec_.load_steps : 1;
-  int budget = 4 * spec_.static_iterations; // automatic: all tries' Newton steps together
-  for (;;) {
-    bool ok = false, failed = false;
-    try {
-      for (int k = 1; k <= n; ++k) {
-        set_load(double(k) / n);
-        ok = newton(automatic ? std::min(spec_.static_iterations, budget - iterations)
-                              : spec_.static_iterations);
+  const bool external =
+      steps_ == 0 && (loads_.squaredNorm() > 0 || spec_.gravity.squaredNorm() > 0);
+  last_solve_.load_steps = 1;
+  if (!external) {
+    last_solve_.converged = newton(spec_.static_iterations);
+  } else {
+    const Points loads_full = loads_, gravity_full = gravity_force_;
+    const Vec g_full = spec_.gravity;
+    auto set_load = [&](double lambda) {
+      loads_ = lambda * loads_full;
+      gravity_force_ = lambda * gravity_full;
+      spec_.gravity = lambda * g_full;
+    };
+    const bool automatic = spec_.load_steps == 0;
+    const Points x_start = x_;
+    const typename Skeleton<D>::State q_start =
+        skeleton_ ? skeleton_->state() : typename Skeleton<D>::State{};
+    int n = automatic ? 1 : spec_.load_steps;
+    int budget = 4 * spec_.static_iterations; // automatic: all tries' Newton steps together
+    for (;;) {
+      bool ok = false, failed = false;
+      try {
+        for (int k = 1; k <= n; ++k) {
+          set_load(double(k) / n);
+          ok = newton(automatic ? std::min(spec_.static_iterations, budget - iterations)
+                                : spec_.static_iterations);
+        }
+      } catch (const NumericalError&) {
+        set_load(1.0); // the scene's loads, whatever happens next
+        if (!automatic || n >= 8) throw;
+        failed = true; // (a matrix that does not factorise: try smaller increments)
+      } catch (...) {
+        set_load(1.0);
+        throw;
       }
-    } catch (const NumericalError&) {
-      if (!automatic || n >= 8) throw;
-      failed = true; // (a matrix that does not factorise: try smaller increments)
+      last_solve_.converged = ok && !failed;
+      last_solve_.load_steps = n;
+      budget -= iterations;
+      if (last_solve_.converged || !automatic || n >= 8 || budget <= 0) break;
+      last_solve_.discarded_iterations += iterations;
+      iterations = 0;
+      last_solve_.projected = 0;
+      x_ = x_start;
+      if (skeleton_) skeleton_->set_state(q_start);
+      n *= 2;
     }
-    last_solve_.converged = ok && !failed;
-    budget -= iterations;
-    if (last_solve_.converged || !automatic || n >= 8 || budget <= 0) break;
-    last_solve_.discarded_iterations += iterations;
-    iterations = 0;
-    last_solve_.projected = 0;
-    x_ = x_start;
-    if (skeleton_) skeleton_->set_state(q_start);
-    n *= 2;
+    set_load(1.0); // (the last increment's factor is 1 already: exactly the scene's loads)
   }
-  last_solve_.load_steps = n;
   last_solve_.residual = rn / ref;
   last_solve_.floor = floor / ref;
   v_.setZero();
