@@ -415,10 +415,10 @@ json run(const LoadedScene<D>& scene, const std::string& file, const RunOptions&
                        "(relative residual up to " +
                        short_number(statics.capped_residual) +
                        ", integrator/newton_tolerance = " + short_number(tol) + ")" +
-                       (statics.capped_load_steps > 1
-                            ? ", in " + std::to_string(statics.capped_load_steps) +
-                                  " load increments of up to that many each "
-                                  "(integrator/load_steps)"
+                       (statics.capped_load_steps > 1 || statics.discarded > 0
+                            ? "; automatic load stepping (integrator/load_steps) kept the "
+                              "closest of its tries, in " +
+                                  std::to_string(statics.capped_load_steps) + " increment(s)"
                             : ""));
   if (statics.at_floor > 0)
     warnings.push_back(

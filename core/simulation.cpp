@@ -1140,8 +1140,19 @@ template <int D> void Simulation<D>::step_static() {
         skeleton_ ? skeleton_->state() : typename Skeleton<D>::State{};
     int n = automatic ? 1 : spec_.load_steps;
     int budget = 4 * spec_.static_iterations; // automatic: all tries' Newton steps together
+    // Automatic: where no try converges, the one that came closest at the full load counts
+    // (more increments are not sure to get closer).
+    struct Best {
+      double r = std::numeric_limits<double>::infinity();
+      Points x;
+      typename Skeleton<D>::State q;
+      int n = 1, iterations = 0, projected = 0;
+      double rn = 0, ref = 0, floor = 0;
+    } best;
+    bool failed = false;
     for (;;) {
-      bool ok = false, failed = false;
+      bool ok = false;
+      failed = false;
       try {
         for (int k = 1; k <= n; ++k) {
           set_load(double(k) / n);
@@ -1150,7 +1161,7 @@ template <int D> void Simulation<D>::step_static() {
         }
       } catch (const NumericalError&) {
         set_load(1.0); // the scene's loads, whatever happens next
-        if (!automatic || n >= 8) throw;
+        if (!automatic || (n >= 8 && best.x.size() == 0)) throw;
         failed = true; // (a matrix that does not factorise: try smaller increments)
       } catch (...) {
         set_load(1.0);
@@ -1159,6 +1170,11 @@ template <int D> void Simulation<D>::step_static() {
       last_solve_.converged = ok && !failed;
       last_solve_.load_steps = n;
       budget -= iterations;
+      if (automatic && !last_solve_.converged && !failed && rn / ref < best.r) {
+        best.r = rn / ref, best.x = x_, best.n = n, best.iterations = iterations;
+        best.projected = last_solve_.projected, best.rn = rn, best.ref = ref, best.floor = floor;
+        if (skeleton_) best.q = skeleton_->state();
+      }
       if (last_solve_.converged || !automatic || n >= 8 || budget <= 0) break;
       last_solve_.discarded_iterations += iterations;
       iterations = 0;
@@ -1166,6 +1182,15 @@ template <int D> void Simulation<D>::step_static() {
       x_ = x_start;
       if (skeleton_) skeleton_->set_state(q_start);
       n *= 2;
+    }
+    if (!last_solve_.converged && best.x.size() > 0 && (failed || best.r < rn / ref)) {
+      // (every Newton step of the tries is counted: the best one's, and the others' discarded)
+      last_solve_.discarded_iterations += iterations - best.iterations;
+      iterations = best.iterations;
+      last_solve_.iterations = best.iterations, last_solve_.load_steps = best.n;
+      last_solve_.projected = best.projected, last_solve_.at_floor = false;
+      x_ = best.x, rn = best.rn, ref = best.ref, floor = best.floor;
+      if (skeleton_) skeleton_->set_state(best.q);
     }
     set_load(1.0); // (the last increment's factor is 1 already: exactly the scene's loads)
   }

@@ -953,7 +953,9 @@ TEST_CASE("automatic load stepping: a static solve that does not converge at ful
     check.step();
     CHECK(check.last_solve().residual == doctest::Approx(sim.last_solve().residual).epsilon(1e-9));
   }
-  // The automatic tries together stay within 4 x static_iterations Newton steps.
+  // The automatic tries together stay within 4 x static_iterations Newton steps, and where
+  // none converges the closest one at the full load counts: never farther than the full load
+  // at once.
   {
     SimulationSpec<3> s = spec;
     s.static_iterations = 3;
@@ -962,6 +964,18 @@ TEST_CASE("automatic load stepping: a static solve that does not converge at ful
     CHECK_FALSE(sim.last_solve().converged);
     CHECK(sim.last_solve().iterations + sim.last_solve().discarded_iterations <= 12);
     CHECK(sim.spec().gravity == spec.gravity);
+    s.load_steps = 1;
+    Simulation<3> plain(mesh, s);
+    plain.step();
+    CHECK(sim.last_solve().residual <= plain.last_solve().residual);
+    // The reported residual is the state's: measured again from it, the same.
+    SimulationSpec<3> again = spec;
+    again.load_steps = 1;
+    again.static_iterations = 0;
+    Simulation<3> check(mesh, again);
+    check.set_state(sim.x(), sim.v());
+    check.step();
+    CHECK(check.last_solve().residual == doctest::Approx(sim.last_solve().residual).epsilon(1e-9));
   }
   // Without loads or gravity there is nothing to step: the spline-curled bar solves at once.
   std::shared_ptr<const Mesh<2>> bar;
